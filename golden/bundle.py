@@ -1,0 +1,211 @@
+"""The encoder weight bundle: reading and writing (numpy only).
+
+A bundle is a zip archive holding ``manifest.json`` and one ``.npy`` file per
+array (see docs/format.md).  It holds exactly what the hardware needs: binary
+weights (already sign-flipped for channels whose batch-norm scale is negative),
+one integer threshold per channel, and the float affine that the host applies
+to the final integers.
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FORMAT_NAME = "pbdcae-encoder-bundle"
+FORMAT_VERSION = 1
+
+#: layer kinds of an encoder bundle
+CONV = "conv3x3"
+POOL = "maxpool3x3s2"
+DENSE = "dense"
+
+
+class BundleError(ValueError):
+    """A bundle file that cannot be read; the message names the file and field."""
+
+
+@dataclass
+class Layer:
+    """One encoder layer.
+
+    conv3x3: 3x3 'same' convolution, stride 1, on an (height, width, in_channels)
+        map.  input 'uint8' (camera pixels, padded with pixel value 0) or
+        'binary' (+-1 values, padded with -1).  weights: (out_channels, 9*in_channels)
+        of +-1 in fan-in order (ky, kx, in_channel).  Output bit = (acc >= threshold).
+    maxpool3x3s2: 3x3 max-pool, stride 2, no padding, on bits (a max of +-1 is an OR).
+    dense: fully connected on the flattened (row, col, channel) order of its input.
+        output 'binary' (bit = acc >= threshold) or 'integer' (acc itself).
+    """
+
+    name: str
+    kind: str
+    in_shape: tuple          # (H, W, C) for conv/pool, (N,) for dense
+    out_shape: tuple
+    input: str = "binary"    # 'uint8' or 'binary'
+    output: str = "binary"   # 'binary' or 'integer'
+    weights: np.ndarray | None = None      # int8 +-1, (out, fan_in)
+    thresholds: np.ndarray | None = None   # int64, (out,)
+
+    @property
+    def fan_in(self) -> int:
+        return 0 if self.weights is None else int(self.weights.shape[1])
+
+    def acc_range(self) -> tuple[int, int]:
+        """Bounds of the integer accumulator (inclusive)."""
+        top = 255 * self.fan_in if self.input == "uint8" else self.fan_in
+        return -top, top
+
+
+@dataclass
+class Bundle:
+    input_shape: tuple                  # (H, W, 3) uint8 RGB
+    layers: list[Layer]
+    affine_scale: np.ndarray            # float32 (features,)
+    affine_shift: np.ndarray            # float32 (features,)
+    source: dict = field(default_factory=dict)
+
+    def layer(self, name: str) -> Layer:
+        for lay in self.layers:
+            if lay.name == name:
+                return lay
+        raise KeyError(name)
+
+    @property
+    def feature_size(self) -> int:
+        return int(self.layers[-1].out_shape[0])
+
+
+# --------------------------------------------------------------------------- packing
+def pack_rows(signs: np.ndarray) -> np.ndarray:
+    """+-1 matrix (rows, n) -> uint8 (rows, ceil(n/8)); bit j of byte k is element 8k+j, 1 = +1."""
+    return np.packbits(np.asarray(signs) > 0, axis=1, bitorder="little")
+
+
+def unpack_rows(packed: np.ndarray, n: int) -> np.ndarray:
+    """Inverse of pack_rows: int8 +-1 matrix (rows, n)."""
+    bits = np.unpackbits(packed, axis=1, count=n, bitorder="little")
+    return bits.astype(np.int8) * 2 - 1
+
+
+# --------------------------------------------------------------------------- writing
+def write_bundle(bundle: Bundle, path: str) -> None:
+    """Write atomically: a temp file in the same folder, then rename."""
+    arrays: dict[str, np.ndarray] = {}
+    layers = []
+    for lay in bundle.layers:
+        entry = {"name": lay.name, "kind": lay.kind,
+                 "in_shape": list(lay.in_shape), "out_shape": list(lay.out_shape)}
+        if lay.kind in (CONV, DENSE):
+            entry.update(input=lay.input, output=lay.output, fan_in=lay.fan_in,
+                         weights=f"{lay.name}.weights.npy")
+            arrays[entry["weights"]] = pack_rows(lay.weights)
+            if lay.output == "binary":
+                entry["thresholds"] = f"{lay.name}.thresholds.npy"
+                arrays[entry["thresholds"]] = lay.thresholds.astype("<i4")
+        layers.append(entry)
+    arrays["host_affine.scale.npy"] = bundle.affine_scale.astype("<f4")
+    arrays["host_affine.shift.npy"] = bundle.affine_shift.astype("<f4")
+    manifest = {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "input": {"height": bundle.input_shape[0], "width": bundle.input_shape[1],
+                  "channels": 3, "dtype": "uint8", "channel_order": "RGB"},
+        "layers": layers,
+        "host_affine": {"scale": "host_affine.scale.npy", "shift": "host_affine.shift.npy"},
+        "source": bundle.source,
+    }
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".bundle-", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("manifest.json", json.dumps(manifest, indent=1))
+            for name, arr in arrays.items():
+                buf = io.BytesIO()
+                np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
+                zf.writestr(name, buf.getvalue())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# --------------------------------------------------------------------------- reading
+def _need(cond: bool, path: str, what: str) -> None:
+    if not cond:
+        raise BundleError(f"{path}: {what}")
+
+
+def _read_array(zf: zipfile.ZipFile, path: str, member: str, dtype, shape) -> np.ndarray:
+    _need(member in zf.namelist(), path, f"missing array '{member}'")
+    try:
+        arr = np.lib.format.read_array(io.BytesIO(zf.read(member)), allow_pickle=False)
+    except Exception as exc:  # malformed npy member
+        raise BundleError(f"{path}: array '{member}' is not a valid .npy ({exc})") from None
+    _need(arr.dtype == np.dtype(dtype), path, f"'{member}' has dtype {arr.dtype}, expected {np.dtype(dtype)}")
+    _need(tuple(arr.shape) == tuple(shape), path,
+          f"'{member}' has shape {tuple(arr.shape)}, expected {tuple(shape)}")
+    return arr
+
+
+def read_bundle(path: str) -> Bundle:
+    """Read and check a bundle; every inconsistency is a BundleError naming the field."""
+    try:
+        zf = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise BundleError(f"{path}: not a pbdcae bundle (expected a zip archive: {exc})") from None
+    with zf:
+        _need("manifest.json" in zf.namelist(), path, "no manifest.json (not a pbdcae bundle)")
+        try:
+            man = json.loads(zf.read("manifest.json"))
+        except ValueError as exc:
+            raise BundleError(f"{path}: manifest.json is not JSON ({exc})") from None
+        _need(man.get("format") == FORMAT_NAME, path, f"format is {man.get('format')!r}, expected {FORMAT_NAME!r}")
+        _need(man.get("version") == FORMAT_VERSION, path,
+              f"version {man.get('version')!r} is not supported (this reader knows {FORMAT_VERSION})")
+        inp = man["input"]
+        input_shape = (int(inp["height"]), int(inp["width"]), int(inp["channels"]))
+        _need(input_shape[2] == 3 and inp.get("dtype") == "uint8", path, "input must be uint8 with 3 channels")
+        layers = []
+        shape = input_shape
+        for i, e in enumerate(man["layers"]):
+            where = f"layers[{i}] ({e.get('name')})"
+            kind = e.get("kind")
+            _need(kind in (CONV, POOL, DENSE), path, f"{where}: unsupported kind {kind!r}")
+            in_shape, out_shape = tuple(e["in_shape"]), tuple(e["out_shape"])
+            # a dense layer reads its input flattened in (row, col, channel) order
+            expect = (int(np.prod(shape)),) if kind == DENSE else shape
+            _need(in_shape == expect, path, f"{where}: in_shape {in_shape} does not follow the previous output {shape}")
+            lay = Layer(e["name"], kind, in_shape, out_shape)
+            if kind == POOL:
+                h, w, c = in_shape
+                _need(out_shape == ((h - 3) // 2 + 1, (w - 3) // 2 + 1, c), path, f"{where}: out_shape {out_shape} is not a 3x3/2 pool of {in_shape}")
+            else:
+                lay.input, lay.output = e["input"], e["output"]
+                _need(lay.input in ("uint8", "binary"), path, f"{where}: input {lay.input!r}")
+                _need(lay.output in ("binary", "integer"), path, f"{where}: output {lay.output!r}")
+                if kind == CONV:
+                    _need(len(in_shape) == 3 and out_shape[:2] == in_shape[:2], path, f"{where}: a 3x3 'same' conv keeps height and width")
+                    fan_in, n_out = 9 * in_shape[2], out_shape[2]
+                else:
+                    fan_in, n_out = int(np.prod(in_shape)), out_shape[0]
+                _need(e["fan_in"] == fan_in, path, f"{where}: fan_in {e['fan_in']}, expected {fan_in}")
+                packed = _read_array(zf, path, e["weights"], np.uint8, (n_out, (fan_in + 7) // 8))
+                lay.weights = unpack_rows(packed, fan_in)
+                if lay.output == "binary":
+                    lay.thresholds = _read_array(zf, path, e["thresholds"], "<i4", (n_out,)).astype(np.int64)
+            shape = out_shape
+            layers.append(lay)
+        _need(layers and layers[-1].kind == DENSE and layers[-1].output == "integer", path,
+              "the last layer must be a dense layer with integer output")
+        n_feat = layers[-1].out_shape[0]
+        aff = man["host_affine"]
+        scale = _read_array(zf, path, aff["scale"], "<f4", (n_feat,))
+        shift = _read_array(zf, path, aff["shift"], "<f4", (n_feat,))
+        return Bundle(input_shape, layers, scale, shift, man.get("source", {}))

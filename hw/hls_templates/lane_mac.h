@@ -1,0 +1,79 @@
+// Multiply-accumulate of SIMD lanes against SIMD binary weights (bit 1 = +1).
+#ifndef PBDCAE_LANE_MAC_H
+#define PBDCAE_LANE_MAC_H
+#include "pbdcae_types.h"
+
+namespace pbdcae {
+
+// Set bits of a Bits-wide word, 64-bit limb by limb with the SWAR reduction:
+// shifts, masks and adds only (no multiplier), so HLS builds a small adder tree
+// and g++ runs it on native 64-bit integers.
+template <unsigned Bits, unsigned CountBits>
+ap_uint<CountBits> popcount(const ap_uint<Bits>& x) {
+#pragma HLS INLINE
+    const unsigned Limbs = (Bits + 63) / 64;
+    ap_uint<CountBits> total = 0;
+    for (unsigned l = 0; l < Limbs; l++) {
+#pragma HLS UNROLL
+        ap_uint<64> limb = x >> (64 * l);
+        uint64_t v = limb.to_uint64();
+        v = v - ((v >> 1) & 0x5555555555555555ULL);
+        v = (v & 0x3333333333333333ULL) + ((v >> 2) & 0x3333333333333333ULL);
+        v = (v + (v >> 4)) & 0x0F0F0F0F0F0F0F0FULL;
+        v = v + (v >> 8);
+        v = v + (v >> 16);
+        v = v + (v >> 32);
+        total += (unsigned)(v & 0x7F);
+    }
+    return total;
+}
+
+// LaneMac<SIMD, LaneBits, AccBits>::dot(w, x) is one cycle's partial sum.
+//   LaneBits = 1: +-1 activations; the sum counts agreeing bits, popcount(XNOR(w, x)),
+//                 so acc_t is unsigned and thresholds live in the popcount domain.
+//   LaneBits = 8: uint8 camera pixels (conv1); the sum is +pixel where the weight
+//                 is +1 and -pixel where it is -1, signed.
+template <unsigned SIMD, unsigned LaneBits, unsigned AccBits>
+struct LaneMac;
+
+template <unsigned SIMD, unsigned AccBits>
+struct LaneMac<SIMD, 1, AccBits> {
+    typedef ap_uint<AccBits> acc_t;
+    static acc_t dot(const ap_uint<SIMD>& w, const ap_uint<SIMD>& x) {
+#pragma HLS INLINE
+        ap_uint<SIMD> agree = ~(w ^ x);
+        return popcount<SIMD, AccBits>(agree);
+    }
+};
+
+template <unsigned SIMD, unsigned AccBits>
+struct LaneMac<SIMD, 8, AccBits> {
+    typedef ap_int<AccBits> acc_t;
+    static acc_t dot(const ap_uint<SIMD>& w, const ap_uint<8 * SIMD>& x) {
+#pragma HLS INLINE
+        acc_t sum = 0;
+        for (unsigned l = 0; l < SIMD; l++) {
+#pragma HLS UNROLL
+            ap_int<10> pixel = (ap_uint<8>)x.range(8 * l + 7, 8 * l);
+            sum += w[l] ? pixel : (ap_int<10>)(-pixel);
+        }
+        return sum;
+    }
+};
+
+// One SIMD-bit weight word from its ROM limbs (native integers keep the
+// generated headers quick to compile); limb 0 holds lanes 0..LimbBits-1.
+template <unsigned SIMD, typename Limb, unsigned Limbs>
+ap_uint<SIMD> weight_word(const Limb limbs[Limbs]) {
+#pragma HLS INLINE
+    const unsigned LimbBits = 8 * sizeof(Limb);
+    ap_uint<LimbBits * Limbs> wide;
+    for (unsigned l = 0; l < Limbs; l++) {
+#pragma HLS UNROLL
+        wide.range(LimbBits * l + LimbBits - 1, LimbBits * l) = limbs[l];
+    }
+    return wide;  // lanes beyond SIMD are zero padding and drop here
+}
+
+}  // namespace pbdcae
+#endif

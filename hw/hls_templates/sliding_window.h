@@ -1,0 +1,97 @@
+// Line buffer: 3x3 sliding window over a streamed map, stride 1, 'same' padding.
+#ifndef PBDCAE_SLIDING_WINDOW_H
+#define PBDCAE_SLIDING_WINDOW_H
+#include "pbdcae_types.h"
+
+namespace pbdcae {
+
+// Reads a Rows x Cols map in raster order, one pixel word (Channels lanes of
+// LaneBits, channel 0 in the lowest bits) per read.  For every output pixel it
+// emits the 9 taps in (ky, kx) order, each tap as Channels/SIMD words of SIMD
+// lanes: the lane order of the weights in mvau_threshold.
+//
+// Taps outside the map are the all-zero word: pixel value 0 for the uint8 first
+// layer, bit 0 (= -1) for binary maps; training pads the same way.
+//
+// Storage: the two previous rows (2 x Cols pixel words) and a 3x3 register
+// window -- never a whole frame.
+//
+//   Rows, Cols   map size
+//   Channels     lanes per pixel
+//   SIMD         lanes per emitted word (divides Channels)
+//   LaneBits     1 (binary map) or 8 (camera pixels)
+//
+// Cycles: Rows*Cols*9*Channels/SIMD emitting + (Rows+Cols+1) filling, II = 1.
+template <unsigned Rows, unsigned Cols, unsigned Channels, unsigned SIMD, unsigned LaneBits>
+void sliding_window_3x3(hls::stream<ap_uint<Channels * LaneBits> >& in,
+                        hls::stream<ap_uint<SIMD * LaneBits> >& out) {
+    const unsigned PixelBits = Channels * LaneBits;
+    const unsigned WordBits = SIMD * LaneBits;
+    const unsigned WordsPerTap = Channels / SIMD;
+    const unsigned WordsPerPixel = 9 * WordsPerTap;
+    // Positions (r, c) run over 0..Rows x 0..Cols: the extra row and column let
+    // the window centre (r-1, c-1) reach the last row and column, and the extra
+    // column shifts in the zero column that pads the next row's left edge.
+    const unsigned Idle = (Rows + 1) * (Cols + 1) - Rows * Cols;
+    const unsigned Iterations = Idle + Rows * Cols * WordsPerPixel;
+
+    ap_uint<PixelBits> line[2][Cols];  // rows r-2 and r-1
+#pragma HLS ARRAY_PARTITION variable=line complete dim=1
+    ap_uint<PixelBits> win[3][3];
+#pragma HLS ARRAY_PARTITION variable=win complete dim=0
+    for (unsigned ky = 0; ky < 3; ky++) {
+#pragma HLS UNROLL
+        for (unsigned kx = 0; kx < 3; kx++) {
+#pragma HLS UNROLL
+            win[ky][kx] = 0;
+        }
+    }
+
+    unsigned r = 0, c = 0;                  // position
+    unsigned k = 0;                         // word of the window being emitted
+    unsigned ky = 0, kx = 0, part = 0;      // tap and word within the tap
+    for (unsigned i = 0; i < Iterations; i++) {
+#pragma HLS PIPELINE II=1
+        if (k == 0) {  // first cycle at this position: shift the new column in
+            ap_uint<PixelBits> top = 0, mid = 0, bot = 0;
+            if (c < Cols) {
+                if (r >= 2) top = line[0][c];   // rows above the map read as padding
+                if (r >= 1) mid = line[1][c];
+                if (r < Rows) bot = in.read();  // row Rows is the bottom padding
+                line[0][c] = mid;
+                line[1][c] = bot;
+            }
+            for (unsigned y = 0; y < 3; y++) {
+#pragma HLS UNROLL
+                win[y][0] = win[y][1];
+                win[y][1] = win[y][2];
+            }
+            win[0][2] = top;
+            win[1][2] = mid;
+            win[2][2] = bot;
+        }
+        const bool emits = (r >= 1) && (c >= 1);
+        if (emits) {
+            ap_uint<PixelBits> tap = win[ky][kx];
+            ap_uint<WordBits> word = tap >> (part * WordBits);
+            out.write(word);
+            if (++part == WordsPerTap) {
+                part = 0;
+                if (++kx == 3) {
+                    kx = 0;
+                    if (++ky == 3) ky = 0;
+                }
+            }
+            k = (k + 1 == WordsPerPixel) ? 0 : k + 1;
+        }
+        if (!emits || k == 0) {  // window done (or nothing to emit): next position
+            if (++c == Cols + 1) {
+                c = 0;
+                r++;
+            }
+        }
+    }
+}
+
+}  // namespace pbdcae
+#endif

@@ -1,0 +1,58 @@
+// Width adapters between stages and the AXI4-Stream ports of the top function.
+#ifndef PBDCAE_STREAM_ADAPTERS_H
+#define PBDCAE_STREAM_ADAPTERS_H
+#include "pbdcae_types.h"
+
+namespace pbdcae {
+
+// AXI4-Stream pixels -> 24-bit pixel words (R lowest).  Reads exactly Pixels beats;
+// TLAST is not needed to delimit the frame, the count is fixed.
+template <unsigned Pixels>
+void axis_to_pixels(hls::stream<axis_beat_t>& in, hls::stream<ap_uint<24> >& out) {
+    for (unsigned i = 0; i < Pixels; i++) {
+#pragma HLS PIPELINE II=1
+        axis_beat_t beat = in.read();
+        out.write(beat.data.range(23, 0));
+    }
+}
+
+// One InBits word -> InBits/OutBits words, lowest bits first: a pixel or vector
+// word becomes the SIMD-lane words of the next matrix-vector unit.
+template <unsigned InBits, unsigned OutBits, unsigned InWords>
+void split_words(hls::stream<ap_uint<InBits> >& in, hls::stream<ap_uint<OutBits> >& out) {
+    const unsigned Parts = InBits / OutBits;
+    ap_uint<InBits> word = 0;
+    unsigned part = 0;
+    for (unsigned i = 0; i < InWords * Parts; i++) {
+#pragma HLS PIPELINE II=1
+        if (part == 0) word = in.read();
+        out.write(word.range(OutBits - 1, 0));
+        if (Parts > 1) word >>= OutBits;
+        if (++part == Parts) part = 0;
+    }
+}
+
+// Feature word (Features fields of ElemBits, channel 0 lowest) -> one AXI beat
+// per feature, sign-extended to 32 bits, TLAST on the last.
+template <unsigned Features, unsigned ElemBits>
+void integers_to_axis(hls::stream<ap_uint<Features * ElemBits> >& in, hls::stream<axis_beat_t>& out) {
+    ap_uint<Features * ElemBits> word = 0;
+    for (unsigned i = 0; i < Features; i++) {
+#pragma HLS PIPELINE II=1
+        if (i == 0) word = in.read();
+        ap_int<ElemBits> value = word.range(ElemBits - 1, 0);
+        axis_beat_t beat;
+        beat.data = (ap_int<32>)value;
+        beat.keep = -1;
+        beat.strb = -1;
+        beat.user = 0;
+        beat.id = 0;
+        beat.dest = 0;
+        beat.last = (i == Features - 1);
+        out.write(beat);
+        if (Features > 1) word >>= ElemBits;
+    }
+}
+
+}  // namespace pbdcae
+#endif

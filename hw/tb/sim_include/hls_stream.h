@@ -1,0 +1,99 @@
+// C-simulation stand-in for Xilinx's hls::stream, with the same interface.
+//
+// The g++ C-sim always uses this header (Vitis HLS's own csim uses its own):
+// it checks what a hardware FIFO cannot report.
+//  * A read from an empty stream throws hls_sim::StreamError -- in hardware the
+//    stage would stall forever.
+//  * A stream destroyed while it still holds data (a stage wrote more than the
+//    next one read, visible when the top function returns) is recorded;
+//    hls_sim::check_clean() turns the records into a StreamError after a frame.
+// Streams are unbounded queues, as in Xilinx's sequential C-sim.
+#ifndef PBDCAE_SIM_HLS_STREAM_H
+#define PBDCAE_SIM_HLS_STREAM_H
+#define PBDCAE_CHECKING_STREAMS 1
+
+#include <cstddef>
+#include <cstdio>
+#include <deque>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace hls_sim {
+
+struct StreamError : std::runtime_error {
+    explicit StreamError(const std::string& what) : std::runtime_error(what) {}
+};
+
+inline std::vector<std::string>& leftover_records() {
+    static std::vector<std::string> records;
+    return records;
+}
+
+// Throws if any stream was destroyed holding data since the last call.
+inline void check_clean() {
+    std::vector<std::string>& rec = leftover_records();
+    if (rec.empty()) return;
+    std::string msg = rec.front();
+    if (rec.size() > 1) msg += " (and " + std::to_string(rec.size() - 1) + " more)";
+    rec.clear();
+    throw StreamError(msg);
+}
+
+inline void forget_leftovers() { leftover_records().clear(); }
+
+}  // namespace hls_sim
+
+namespace hls {
+
+template <typename T>
+class stream {
+  public:
+    stream() : name_("unnamed") {}
+    explicit stream(const char* name) : name_(name) {}
+    explicit stream(const std::string& name) : name_(name) {}
+    stream(const stream&) = delete;
+    stream& operator=(const stream&) = delete;
+    ~stream() {
+        if (!queue_.empty()) {
+            std::string msg = "hls::stream '" + name_ + "' destroyed with " +
+                              std::to_string(queue_.size()) + " unread word(s)";
+            std::fprintf(stderr, "C-SIM ERROR: %s\n", msg.c_str());
+            hls_sim::leftover_records().push_back(msg);
+        }
+    }
+
+    T read() {
+        if (queue_.empty()) {
+            std::fprintf(stderr, "C-SIM ERROR: read from empty hls::stream '%s'\n", name_.c_str());
+            throw hls_sim::StreamError("read from empty hls::stream '" + name_ + "'");
+        }
+        T value = queue_.front();
+        queue_.pop_front();
+        return value;
+    }
+    void read(T& value) { value = read(); }
+    bool read_nb(T& value) {
+        if (queue_.empty()) return false;
+        value = read();
+        return true;
+    }
+    void write(const T& value) { queue_.push_back(value); }
+    bool write_nb(const T& value) {
+        write(value);
+        return true;
+    }
+    void operator>>(T& value) { value = read(); }
+    void operator<<(const T& value) { write(value); }
+    bool empty() const { return queue_.empty(); }
+    bool full() const { return false; }
+    std::size_t size() const { return queue_.size(); }
+    const std::string& name() const { return name_; }
+
+  private:
+    std::string name_;
+    std::deque<T> queue_;
+};
+
+}  // namespace hls
+#endif

@@ -1,0 +1,78 @@
+// Testbench helpers shared by tb_main.cpp and the pybind11 binding (simulation only).
+#ifndef PBDCAE_TB_COMMON_H
+#define PBDCAE_TB_COMMON_H
+#include <cstdint>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "pbdcae_types.h"
+
+namespace pbdcae_tb {
+
+typedef std::map<std::string, std::vector<int32_t> > Boundaries;
+
+// After a frame: every stream drained (only the checking stand-in can tell).
+inline void check_streams_clean() {
+#ifdef PBDCAE_CHECKING_STREAMS
+    hls_sim::check_clean();
+#endif
+}
+
+inline void forget_stream_errors() {
+#ifdef PBDCAE_CHECKING_STREAMS
+    hls_sim::forget_leftovers();
+#endif
+}
+
+// One frame (H*W*3 bytes, RGB) -> AXI beats, TLAST on the last pixel.
+inline void feed_frame(const uint8_t* rgb, unsigned pixels, hls::stream<pbdcae::axis_beat_t>& s) {
+    for (unsigned i = 0; i < pixels; i++) {
+        pbdcae::axis_beat_t beat;
+        beat.data = (uint32_t)rgb[3 * i] | ((uint32_t)rgb[3 * i + 1] << 8) | ((uint32_t)rgb[3 * i + 2] << 16);
+        beat.keep = -1;
+        beat.strb = -1;
+        beat.user = (i == 0);
+        beat.id = 0;
+        beat.dest = 0;
+        beat.last = (i + 1 == pixels);
+        s.write(beat);
+    }
+}
+
+// Feature beats -> integers; TLAST must be set on the last beat and only there.
+inline std::vector<int32_t> drain_features(hls::stream<pbdcae::axis_beat_t>& s, unsigned count) {
+    std::vector<int32_t> values;
+    for (unsigned i = 0; i < count; i++) {
+        pbdcae::axis_beat_t beat = s.read();
+        if ((bool)beat.last != (i + 1 == count))
+            throw std::runtime_error("feature beat " + std::to_string(i) + ": TLAST is " +
+                                     std::to_string((int)beat.last) + ", expected it on beat " +
+                                     std::to_string(count - 1) + " only");
+        values.push_back((int32_t)beat.data.to_uint());
+    }
+    return values;
+}
+
+// Reads `words` words of a boundary stream, appends their fields (lowest bits
+// first, Bits each, sign-extended if Signed), and writes the words back so the
+// next stage reads them unchanged.
+template <unsigned WordBits, unsigned Fields, unsigned Bits, bool Signed>
+void tap_stream(hls::stream<ap_uint<WordBits> >& s, unsigned words, std::vector<int32_t>& dst) {
+    std::vector<ap_uint<WordBits> > kept;
+    for (unsigned w = 0; w < words; w++) {
+        ap_uint<WordBits> word = s.read();
+        kept.push_back(word);
+        for (unsigned f = 0; f < Fields; f++) {
+            ap_uint<Bits> field = word.range(f * Bits + Bits - 1, f * Bits);
+            int32_t v = (int32_t)field.to_uint();
+            if (Signed && Bits < 32 && field[Bits - 1]) v -= (int32_t)(1u << (Bits - 1)) * 2;
+            dst.push_back(v);
+        }
+    }
+    for (unsigned w = 0; w < words; w++) s.write(kept[w]);
+}
+
+}  // namespace pbdcae_tb
+#endif

@@ -1,0 +1,88 @@
+"""Checkpoints: data only.  Loaded with torch.load(weights_only=True), which
+refuses any pickle that would execute code, then checked against the
+architecture that its config describes."""
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+import zipfile
+
+import torch
+
+from .config import ModelConfig
+from .errors import PbdcaeError
+from .model import PBDCAE
+
+CHECKPOINT_FORMAT = "pbdcae-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+def save_checkpoint(model: PBDCAE, path: str, meta: dict | None = None) -> None:
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "config": model.cfg.to_dict(),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "meta": meta or {},
+    }
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".ckpt-", suffix=".pt", dir=folder)
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_checkpoint(path: str) -> tuple[PBDCAE, dict]:
+    """Returns (model in eval mode, meta).  Every problem is a PbdcaeError naming path and field."""
+    if not os.path.isfile(path):
+        raise PbdcaeError(f"{path}: no such file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise PbdcaeError(f"{path}: refused, the pickle holds more than plain data "
+                          f"(would execute code; expected a pbdcae checkpoint) [{first[:120]}]") from None
+    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
+        raise PbdcaeError(f"{path}: not a checkpoint torch can read as data ({str(exc).splitlines()[0][:160]})") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise PbdcaeError(f"{path}: not a pbdcae checkpoint (expected a dict with format={CHECKPOINT_FORMAT!r})")
+    if payload.get("version") != CHECKPOINT_VERSION:
+        raise PbdcaeError(f"{path}: checkpoint version {payload.get('version')!r}, expected {CHECKPOINT_VERSION}")
+    if not isinstance(payload.get("config"), dict):
+        raise PbdcaeError(f"{path}: field 'config' missing or not a dict")
+    cfg = ModelConfig.from_dict(payload["config"], where=f"{path}: config")
+    model = PBDCAE(cfg)
+    expected = model.state_dict()
+    state = payload.get("state_dict")
+    if not isinstance(state, dict):
+        raise PbdcaeError(f"{path}: field 'state_dict' missing or not a dict")
+    unexpected = sorted(set(state) - set(expected))
+    if unexpected:
+        raise PbdcaeError(f"{path}: unsupported layer/parameter '{unexpected[0]}' "
+                          f"(not part of the PB-DCAE that config describes)")
+    missing = sorted(set(expected) - set(state))
+    if missing:
+        raise PbdcaeError(f"{path}: parameter '{missing[0]}' missing (checkpoint of another architecture?)")
+    for key, ref in expected.items():
+        val = state[key]
+        if not isinstance(val, torch.Tensor):
+            raise PbdcaeError(f"{path}: '{key}' is {type(val).__name__}, expected a tensor")
+        if tuple(val.shape) != tuple(ref.shape):
+            raise PbdcaeError(f"{path}: '{key}' has shape {tuple(val.shape)}, expected {tuple(ref.shape)} "
+                              f"for the config (another architecture?)")
+        if val.is_floating_point() and not torch.isfinite(val).all():
+            bad = int((~torch.isfinite(val)).sum())
+            raise PbdcaeError(f"{path}: '{key}' has {bad} NaN/inf value(s); weights and BN statistics must be finite")
+        if key.endswith("running_var") and (val < 0).any():
+            raise PbdcaeError(f"{path}: '{key}' has negative variances")
+    model.load_state_dict(state)
+    model.eval()
+    meta = payload.get("meta", {})
+    return model, meta if isinstance(meta, dict) else {}
