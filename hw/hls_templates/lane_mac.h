@@ -51,11 +51,15 @@ struct LaneMac<SIMD, 8, AccBits> {
     typedef ap_int<AccBits> acc_t;
     static acc_t dot(const ap_uint<SIMD>& w, const ap_uint<8 * SIMD>& x) {
 #pragma HLS INLINE
-        acc_t sum = 0;
+        // at most 8 lanes (one 64-bit word): plain integers, which HLS narrows
+        // to the widths it needs and g++ runs natively
+        const uint64_t pixels = x.to_uint64();
+        const uint64_t signs = w.to_uint64();
+        int sum = 0;
         for (unsigned l = 0; l < SIMD; l++) {
 #pragma HLS UNROLL
-            ap_int<10> pixel = (ap_uint<8>)x.range(8 * l + 7, 8 * l);
-            sum += w[l] ? pixel : (ap_int<10>)(-pixel);
+            const int pixel = (int)((pixels >> (8 * l)) & 0xFF);
+            sum += ((signs >> l) & 1) ? pixel : -pixel;
         }
         return sum;
     }
@@ -67,6 +71,7 @@ template <unsigned SIMD, typename Limb, unsigned Limbs>
 ap_uint<SIMD> weight_word(const Limb limbs[Limbs]) {
 #pragma HLS INLINE
     const unsigned LimbBits = 8 * sizeof(Limb);
+    if (Limbs == 1) return limbs[0];  // the common case: one native limb
     ap_uint<LimbBits * Limbs> wide;
     for (unsigned l = 0; l < Limbs; l++) {
 #pragma HLS UNROLL

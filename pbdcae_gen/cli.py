@@ -1,0 +1,192 @@
+"""pbdcae-gen: init, report, export, csim.
+
+Every user error ends as one line on stderr, 'pbdcae-gen: error: ...', exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .errors import PbdcaeError
+
+
+def _load_bundle_or_checkpoint(path: str):
+    """(bundle, source description).  A .pbb bundle is read without torch."""
+    import zipfile
+    from golden import read_bundle
+    p = Path(path)
+    if not p.is_file():
+        raise PbdcaeError(f"{path}: no such file")
+    if zipfile.is_zipfile(p):
+        with zipfile.ZipFile(p) as zf:
+            if "manifest.json" in zf.namelist():
+                return read_bundle(path), p.name
+    from .checkpoint import load_checkpoint
+    from .export import model_to_bundle
+    model, meta = load_checkpoint(path)
+    return model_to_bundle(model, {"checkpoint": p.name, **{k: v for k, v in meta.items() if isinstance(v, (str, int, float))}}), p.name
+
+
+def _plan(bundle, args):
+    from .hw_plan import make_plan, parse_fold_overrides
+    if args.clock_mhz <= 0 or args.target_fps <= 0:
+        raise PbdcaeError("--clock-mhz and --target-fps must be positive")
+    return make_plan(bundle, parse_fold_overrides(args.fold), args.clock_mhz, args.target_fps)
+
+
+def cmd_init(args) -> None:
+    from .checkpoint import save_checkpoint
+    from .config import preset
+    from .random_model import random_model
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        raise PbdcaeError(f"{out}: already exists (use --force to replace it)")
+    cfg = preset(args.preset, args.variant)
+    model = random_model(cfg, args.seed, negative_gamma=args.negative_gamma,
+                         zero_gamma=args.zero_gamma, saturated=args.saturated)
+    save_checkpoint(model, str(out), {"preset": args.preset, "seed": args.seed, "origin": "pbdcae-gen init (random)"})
+    print(f"wrote {out}: preset {args.preset}, variant {args.variant}, random weights and BN statistics (seed {args.seed})")
+
+
+def _config_of(path: str):
+    """Config of a checkpoint, or of a bundle (its recorded config)."""
+    import zipfile
+    from .config import ModelConfig
+    p = Path(path)
+    if zipfile.is_zipfile(p):
+        with zipfile.ZipFile(p) as zf:
+            if "manifest.json" in zf.namelist():
+                from golden import read_bundle
+                b = read_bundle(path)
+                return ModelConfig.from_dict(b.source.get("preset_config", {}), where=f"{path}: source.preset_config"), b
+    from .checkpoint import load_checkpoint
+    from .export import model_to_bundle
+    model, _ = load_checkpoint(path)
+    return model.cfg, (model_to_bundle(model) if model.binary_encoder else None)
+
+
+def cmd_report(args) -> None:
+    from .report import estimate_table, table_one
+    cfg, bundle = _config_of(args.model)
+    print(f"Table I for {args.model} ({cfg.height}x{cfg.width}x3, conv {list(cfg.conv_channels)}, "
+          f"fc {list(cfg.fc_widths)}, features {cfg.feature_size}, variant {cfg.variant})")
+    print(table_one(cfg))
+    if bundle is not None:
+        print()
+        print(estimate_table(_plan(bundle, args)))
+
+
+def cmd_export(args) -> None:
+    from .hls_project import write_project
+    from .report import estimate_table
+    from .vectors import test_frames
+    bundle, source = _load_bundle_or_checkpoint(args.model)
+    plan = _plan(bundle, args)
+    h, w, _ = bundle.input_shape
+    if args.vectors < 1:
+        raise PbdcaeError("--vectors must be at least 1")
+    frames = test_frames(args.vectors, h, w, args.seed)
+    t0 = time.time()
+    out = write_project(plan, args.output, source, force=args.force, frames=frames)
+    print(f"wrote {out} ({time.time() - t0:.1f} s): Vitis HLS project for {source}, "
+          f"{args.vectors} test vector frame(s)")
+    print(estimate_table(plan))
+
+
+def cmd_csim(args) -> None:
+    from . import csim
+    from .vectors import test_frames
+    import json
+    project = Path(args.project)
+    if not (project / "project.json").is_file():
+        raise PbdcaeError(f"{project}: not a generated HLS project (no project.json)")
+    man = json.loads((project / "project.json").read_text())
+    h, w, _ = man["input_shape"]
+    if args.frames < 1:
+        raise PbdcaeError("--frames must be at least 1")
+    b = csim.build(project)
+    print(f"C-sim build: {'cached' if b.cached else f'{b.seconds:.1f} s'} ({b.module_path.name})")
+    rc, out = csim.run_testbench(project)
+    last = out.strip().splitlines()[-1] if out.strip() else "(no output)"
+    print(f"testbench on tb/vectors: {last}")
+    frames = test_frames(args.frames, h, w, args.seed)
+    t0 = time.time()
+    checks = csim.check_against_golden(project, frames)
+    dt = time.time() - t0
+    bad = 0
+    print(f"golden vs C-sim, {args.frames} frame(s) (all-0, all-255, checkerboard, random), {dt:.1f} s:")
+    for c in checks:
+        status = "OK" if c.mismatches == 0 else "MISMATCH"
+        print(f"  {c.name:10} {c.values:>10} values  {c.mismatches:>8} differ  {status}")
+        bad += c.mismatches
+    if rc != 0 or bad:
+        raise PbdcaeError(f"C-sim does not match the golden model ({bad} differing values; testbench exit {rc})")
+    print("bit-exact at every layer boundary")
+
+
+def _fold_options(p: argparse.ArgumentParser) -> None:
+    from .hw_plan import DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS
+    p.add_argument("--fold", action="append", default=[], metavar="LAYER=PExSIMD",
+                   help="folding of one layer, e.g. conv2=4x32 (repeatable); others are chosen automatically")
+    p.add_argument("--clock-mhz", type=float, default=DEFAULT_CLOCK_MHZ, help="clock for estimates and csynth (MHz)")
+    p.add_argument("--target-fps", type=float, default=DEFAULT_TARGET_FPS,
+                   help="frame rate the automatic folding aims for (II=1 estimate)")
+
+
+def parser() -> argparse.ArgumentParser:
+    from .config import PRESETS, VARIANTS
+    ap = argparse.ArgumentParser(prog="pbdcae-gen", description="PB-DCAE encoder -> Vitis HLS C++ generator")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("init", help="a random model (random weights and BN statistics) for tests and demos")
+    p.add_argument("--preset", default="paper", choices=sorted(PRESETS))
+    p.add_argument("--variant", default="pb", choices=VARIANTS)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--negative-gamma", type=float, default=0.1, help="fraction of channels with gamma < 0")
+    p.add_argument("--zero-gamma", type=float, default=0.02, help="fraction of channels with gamma = 0")
+    p.add_argument("--saturated", type=float, default=0.02, help="fraction of constant channels (huge |beta|)")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_init)
+
+    p = sub.add_parser("report", help="Table I: per-layer float vs binarized size, and throughput estimates")
+    p.add_argument("model", help="checkpoint (.pt) or bundle (.pbb)")
+    _fold_options(p)
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("export", help="write a self-contained Vitis HLS project")
+    p.add_argument("model", help="checkpoint (.pt) or bundle (.pbb)")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--vectors", type=int, default=4, help="test vector frames for tb/vectors")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random test frames")
+    _fold_options(p)
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("csim", help="build the project with g++ and check it against the golden model")
+    p.add_argument("project")
+    p.add_argument("--frames", type=int, default=8)
+    p.add_argument("--seed", type=int, default=1)
+    p.set_defaults(func=cmd_csim)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    from golden.bundle import BundleError
+    from golden.encoder import FrameError
+    try:
+        args.func(args)
+    except (PbdcaeError, BundleError, FrameError) as exc:
+        print(f"pbdcae-gen: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pbdcae-gen: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

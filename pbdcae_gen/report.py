@@ -1,0 +1,102 @@
+"""Table I of the paper for any config: per-layer float vs binarized model size,
+plus the hardware folding estimates.  No torch import.
+
+Units as the paper's Table I uses them: KB = 1024 bytes; a per-layer 'MB' is
+1000 KB (FC1: 12544 x 1024 x 4 B = 50176 KB -> '50.2 MB'); the totals are MiB
+(2**20 bytes), which is how 51.3 MB and 2.20 MB come out.  Batch-norm
+parameters and thresholds are not counted, as in the paper.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .config import ModelConfig
+
+LSTM_HIDDEN = 100
+LSTM_LAYERS = 2
+MOTOR_DIMS = 13            # 12 joint angles + 1 gripper command
+
+
+@dataclass
+class SizeRow:
+    layer: str
+    out_size: str           # "142x142" or "1024"
+    in_maps: int            # input feature maps / features
+    float_bytes: int | None
+    proposed_bytes: int | None
+
+
+def _sig3(v: float) -> str:
+    """Three significant digits, trailing zeros kept: 72.0, 288, 0.105."""
+    if v == 0:
+        return "0"
+    digits = max(0, 2 - math.floor(math.log10(abs(v))))
+    return f"{v:.{digits}f}"
+
+
+def layer_size(nbytes: int | None) -> str:
+    if nbytes is None:
+        return "--"
+    kb = nbytes / 1024
+    return f"{_sig3(kb)} KB" if kb < 1000 else f"{_sig3(kb / 1000)} MB"
+
+
+def total_size(nbytes: int) -> str:
+    return f"{_sig3(nbytes / 2 ** 20)} MB"
+
+
+def lstm_params(n_in: int, hidden: int) -> int:
+    """PyTorch nn.LSTM layer: 4 gates x (input + recurrent weights) + two bias vectors."""
+    return 4 * hidden * (n_in + hidden) + 8 * hidden
+
+
+def size_rows(cfg: ModelConfig) -> list[SizeRow]:
+    rows = []
+    for i, (h, w, cin, cout) in enumerate(cfg.conv_shapes(), 1):
+        n = 9 * cin * cout
+        rows.append(SizeRow(f"Conv{i}", f"{h}x{w}", cin, 4 * n, n / 8))
+        ph, pw = (h - 3) // 2 + 1, (w - 3) // 2 + 1
+        rows.append(SizeRow("Max Pool", f"{ph}x{pw}", cout, None, None))
+    for j, (nin, nout) in enumerate(cfg.fc_shapes(), 1):
+        n = nin * nout
+        rows.append(SizeRow(f"FC{j}", str(nout), nin, 4 * n, n / 8))
+    lstm_in = cfg.feature_size + MOTOR_DIMS
+    n_in = lstm_in
+    for k in range(1, LSTM_LAYERS + 1):
+        p = lstm_params(n_in, LSTM_HIDDEN)
+        rows.append(SizeRow(f"LSTM{k}", str(LSTM_HIDDEN), n_in, 4 * p, 4 * p))
+        n_in = LSTM_HIDDEN
+    p = LSTM_HIDDEN * lstm_in + lstm_in
+    rows.append(SizeRow(f"FC{len(cfg.fc_shapes()) + 1}", str(lstm_in), LSTM_HIDDEN, 4 * p, 4 * p))
+    return rows
+
+
+def table_one(cfg: ModelConfig) -> str:
+    rows = size_rows(cfg)
+    head = ("Layer", "Out. F size", "In. F maps", "Float-based model", "Proposed model")
+    body = [(r.layer, r.out_size, str(r.in_maps), layer_size(r.float_bytes), layer_size(r.proposed_bytes))
+            for r in rows]
+    tf = sum(r.float_bytes for r in rows if r.float_bytes)
+    tp = sum(r.proposed_bytes for r in rows if r.proposed_bytes)
+    body.append(("Total", "--", "--", total_size(tf), total_size(tp)))
+    widths = [max(len(x[i]) for x in [head, *body]) for i in range(5)]
+    line = lambda cells: "  ".join(c.ljust(widths[i]) for i, c in enumerate(cells)).rstrip()
+    out = [line(head), line(["-" * w for w in widths])]
+    out += [line(b) for b in body[:-1]]
+    out += [line(["-" * w for w in widths]), line(body[-1])]
+    out.append("")
+    out.append("KB = 1024 B; per-layer MB = 1000 KB and totals in MiB, as in the paper's Table I. "
+               f"LSTM rows: {LSTM_LAYERS} x {LSTM_HIDDEN} units on {cfg.feature_size} features + "
+               f"{MOTOR_DIMS} motor values, kept in float32.")
+    return "\n".join(out)
+
+
+def estimate_table(plan) -> str:
+    """Per-layer II=1 cycle counts, labelled as estimates."""
+    out = [f"Throughput estimate at {plan.clock_mhz:g} MHz (II=1 loop trip counts, not synthesis results):",
+           f"{'layer':8} {'PE':>4} {'SIMD':>5} {'cycles/frame':>13} {'fps (estimate)':>15} {'BRAM36 (estimate)':>18}"]
+    for r in plan.estimate_rows():
+        out.append(f"{r['layer']:8} {r['pe']:>4} {r['simd']:>5} {r['cycles']:>13} {r['fps']:>15.1f} {r['bram36']:>18}")
+    out.append(f"estimated frame rate: {plan.fps_estimate():.1f} fps (slowest layer {plan.bottleneck.name})")
+    return "\n".join(out)
