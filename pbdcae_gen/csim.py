@@ -12,6 +12,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,10 +64,18 @@ class CsimBuild:
     cached: bool
 
 
+# -Wall -Wextra stay on for our code.  The two uninitialized warnings are off:
+# at -O2 g++ reports the default constructor of Xilinx's ap_private (it masks
+# the unused bits of a value it has not set yet) at every inlining site.
+WARNINGS = ["-Wall", "-Wextra", "-Wno-unknown-pragmas", "-Wno-uninitialized", "-Wno-maybe-uninitialized"]
+GENERIC_TB = ("tb_api.h", "tb_main.cpp", "csim_binding.cpp")
+
+
 def _flags(project: Path) -> list[str]:
+    """Flags of the project's own translation units (kernels, top, testbench chain)."""
     ap_inc, is_vitis = ap_types_include()
     tb = project / "tb"
-    flags = ["-std=c++14", "-O2", "-Wall", "-Wextra", "-Wno-unknown-pragmas", "-fPIC",
+    flags = ["-std=c++14", "-O2", *WARNINGS, "-fPIC", "-fvisibility=hidden",
              "-I", str(project / "src"), "-I", str(project / "src" / "kernels"), "-I", str(tb),
              # our checking hls_stream.h precedes every other copy
              "-isystem", str(tb / "sim_include")]
@@ -76,39 +85,77 @@ def _flags(project: Path) -> list[str]:
     return flags
 
 
-def _source_digest(project: Path, flags: list[str], cxx: str) -> str:
+def _digest(parts: list[bytes]) -> str:
     h = hashlib.sha256()
-    h.update(" ".join([cxx, *flags, sys.version]).encode())
-    for sub in ("src", "tb"):
-        for p in sorted((project / sub).rglob("*")):
-            if p.is_file() and p.suffix in (".h", ".cpp") and "vectors" not in p.parts:
-                h.update(str(p.relative_to(project)).encode())
-                h.update(p.read_bytes())
+    for p in parts:
+        h.update(hashlib.sha256(p).digest())
     return h.hexdigest()
 
 
-def _run_jobs(jobs: list[list[str]], parallel: int) -> None:
+def _compiler_id(cxx: str) -> bytes:
+    return subprocess.run([cxx, "--version"], capture_output=True).stdout + sys.version.encode()
+
+
+def _run_jobs(jobs: list[list[str]], parallel: int, log: Path | None = None) -> None:
+    """Run compiler commands, at most `parallel` at once; output appended to log."""
     running: list[tuple[subprocess.Popen, list[str]]] = []
     pending = list(jobs)
     failure = None
+    outputs = []
     while pending or running:
         while pending and len(running) < parallel and failure is None:
             cmd = pending.pop(0)
             running.append((subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True), cmd))
+        if not running:
+            break
         proc, cmd = running.pop(0)
         out, _ = proc.communicate()
+        outputs.append(f"$ {' '.join(cmd)}\n{out}")
         if proc.returncode != 0 and failure is None:
             failure = (cmd, out)
-        if failure is not None and not running:
-            break
+    if log is not None:
+        with open(log, "a") as fh:
+            fh.write("\n".join(outputs))
     if failure:
         cmd, out = failure
         lines = [ln for ln in out.splitlines() if "error" in ln.lower()] or out.splitlines()
-        raise PbdcaeError(f"C-sim build failed: {' '.join(cmd[:1] + cmd[-3:])}: {(lines or ['?'])[0].strip()}")
+        where = f" (full log: {log})" if log else ""
+        raise PbdcaeError(f"C-sim build failed: {cmd[-1]}: {(lines or ['?'])[0].strip()}{where}")
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("PBDCAE_CACHE") or Path.home() / ".cache" / "pbdcae")
+
+
+def _generic_objects(tb: Path, cxx: str) -> tuple[Path, Path]:
+    """tb_main.o and csim_binding.o: the same for every project, compiled once per
+    source/compiler/Python/pybind11 version and kept in cache_dir()."""
+    py_inc = ["-isystem", _pybind11_include(), "-isystem", sysconfig.get_paths()["include"]]
+    flags = ["-std=c++14", "-O1", *WARNINGS, "-fPIC", "-fvisibility=hidden", *py_inc]
+    key = _digest([*(tb.joinpath(f).read_bytes() for f in GENERIC_TB), " ".join(flags).encode(), _compiler_id(cxx)])
+    final = cache_dir() / f"csim-generic-{key[:16]}"
+    if (final / "tb_main.o").is_file() and (final / "csim_binding.o").is_file():
+        return final / "tb_main.o", final / "csim_binding.o"
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".csim-generic-", dir=final.parent))
+    try:
+        for f in GENERIC_TB:
+            shutil.copyfile(tb / f, tmp / f)
+        _run_jobs([[cxx, *flags, "-I", str(tmp), "-c", str(tmp / f), "-o", str(tmp / f.replace(".cpp", ".o"))]
+                   for f in ("tb_main.cpp", "csim_binding.cpp")], 2, tmp / "build.log")
+        try:
+            os.replace(tmp, final)
+        except OSError:          # another process got there first
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return final / "tb_main.o", final / "csim_binding.o"
 
 
 def build(project_dir: str | Path, parallel: int | None = None) -> CsimBuild:
-    """Compile src/*.cpp once, link them into tb_main and the pybind11 module (cached by source digest)."""
+    """Compile the project's sources (kernels, top, testbench chain) with g++ and link
+    them into tb_main and the pybind11 module; cached by a digest of the sources."""
     import time
     project = Path(project_dir)
     if not (project / "project.json").is_file():
@@ -117,30 +164,35 @@ def build(project_dir: str | Path, parallel: int | None = None) -> CsimBuild:
     if shutil.which(cxx) is None:
         raise PbdcaeError(f"C-sim needs a C++ compiler: {cxx!r} not found")
     flags = _flags(project)
-    digest = _source_digest(project, flags, cxx)
-    name = f"pbdcae_csim_{digest[:16]}"
+    sources = sorted(p for sub in ("src", "tb") for p in (project / sub).rglob("*")
+                     if p.is_file() and p.suffix in (".h", ".cpp") and "vectors" not in p.parts)
+    digest = _digest([" ".join(flags).encode(), _compiler_id(cxx),
+                      *(str(p.relative_to(project)).encode() + p.read_bytes() for p in sources)])
     out = project / "csim_build"
     ext = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-    tb_exe, mod = out / "tb_main", out / f"{name}{ext}"
+    tb_exe, mod = out / "tb_main", out / f"pbdcae_csim_{digest[:16]}{ext}"
     if tb_exe.is_file() and mod.is_file():
-        return CsimBuild(tb_exe, mod, name, 0.0, True)
+        return CsimBuild(tb_exe, mod, "pbdcae_csim", 0.0, True)
     t0 = time.time()
     if out.exists():
         shutil.rmtree(out)
     out.mkdir()
-    py_inc = ["-isystem", _pybind11_include(), "-isystem", sysconfig.get_paths()["include"]]
-    objs = {"layers": project / "src" / "layers.cpp", "top": project / "src" / "pbdcae_encoder.cpp",
-            "tb_main": project / "tb" / "tb_main.cpp", "binding": project / "tb" / "csim_binding.cpp"}
-    compile_jobs = []
-    for key, srcf in objs.items():
-        extra = [*py_inc, f"-DPBDCAE_MODULE={name}", "-fvisibility=hidden"] if key == "binding" else []
-        compile_jobs.append([cxx, *flags, *extra, "-c", str(srcf), "-o", str(out / f"{key}.o")])
-    _run_jobs(compile_jobs, parallel or os.cpu_count() or 2)
-    kernel_objs = [str(out / "layers.o"), str(out / "top.o")]
-    _run_jobs([[cxx, "-o", str(tb_exe), str(out / "tb_main.o"), *kernel_objs],
-               [cxx, "-shared", "-o", str(mod), str(out / "binding.o"), *kernel_objs]],
-              parallel or 2)
-    return CsimBuild(tb_exe, mod, name, time.time() - t0, False)
+    log = out / "build.log"
+    tb_main_o, binding_o = _generic_objects(project / "tb", cxx)
+    units = {"layers": project / "src" / "layers.cpp", "top": project / "src" / "pbdcae_encoder.cpp",
+             "tb_chain": project / "tb" / "tb_chain.cpp"}
+    _run_jobs([[cxx, *flags, "-c", str(src), "-o", str(out / f"{k}.o")] for k, src in units.items()],
+              parallel or os.cpu_count() or 2, log)
+    objs = [str(out / f"{k}.o") for k in units]
+    _run_jobs([[cxx, "-o", str(tb_exe), str(tb_main_o), *objs],
+               [cxx, "-shared", "-o", str(mod), str(binding_o), *objs]], parallel or 2, log)
+    return CsimBuild(tb_exe, mod, "pbdcae_csim", time.time() - t0, False)
+
+
+def build_warnings(project_dir: str | Path) -> list[str]:
+    """g++ warnings of the last build of the project's own sources."""
+    log = Path(project_dir) / "csim_build" / "build.log"
+    return [ln for ln in log.read_text().splitlines() if "warning:" in ln] if log.is_file() else []
 
 
 def run_testbench(project_dir: str | Path) -> tuple[int, str]:
@@ -162,8 +214,11 @@ class CSim:
         self.build = build(self.project)
         key = str(self.build.module_path)
         if key not in _loaded:
-            loader = importlib.machinery.ExtensionFileLoader(self.build.module_name, key)
-            spec = importlib.util.spec_from_file_location(self.build.module_name, key, loader=loader)
+            # Every project's module defines PyInit_pbdcae_csim.  pybind11 caches modules
+            # by spec name, so each file gets its own dotted name ending in pbdcae_csim.
+            name = f"{self.build.module_path.name.split('.')[0]}.pbdcae_csim"
+            loader = importlib.machinery.ExtensionFileLoader(name, key)
+            spec = importlib.util.spec_from_file_location(name, key, loader=loader)
             module = importlib.util.module_from_spec(spec)
             loader.exec_module(module)
             _loaded[key] = module

@@ -21,7 +21,8 @@ PART = "xczu9eg-ffvb1156-2-e"
 PROJECT_FORMAT = "pbdcae-hls-project"
 PROJECT_VERSION = 1
 KERNEL_HEADERS = ("pbdcae_types.h", "lane_mac.h", "sliding_window.h", "mvau.h", "maxpool.h", "stream_adapters.h")
-TB_STATIC = ("tb_main.cpp", "tb_common.h", "csim_binding.cpp", "sim_include/hls_stream.h", "compat/ap_axi_sdata.h")
+TB_STATIC = ("tb_main.cpp", "tb_api.h", "tb_common.h", "csim_binding.cpp", "sim_include/hls_stream.h",
+             "compat/ap_axi_sdata.h")
 
 
 def hw_dir() -> Path:
@@ -135,7 +136,7 @@ def render_project(plan: HardwarePlan, folder: Path, source: str) -> None:
                bottleneck=plan.bottleneck.name, bottleneck_cycles=plan.bottleneck.cycles)
     for name in ("layers.h", "layers.cpp", "pbdcae_encoder.h", "pbdcae_encoder.cpp"):
         (src / name).write_text(env.get_template(name + ".j2").render(**ctx))
-    (tb / "tb_chain.h").write_text(env.get_template("tb_chain.h.j2").render(
+    (tb / "tb_chain.cpp").write_text(env.get_template("tb_chain.cpp.j2").render(
         boundaries=boundary_specs(plan), **ctx))
     clock_ns = 1000.0 / plan.clock_mhz
     common = dict(version=__version__, source=source, part=PART, clock_ns=f"{clock_ns:g}",

@@ -1,17 +1,15 @@
-// Testbench helpers shared by tb_main.cpp and the pybind11 binding (simulation only).
+// Helpers of the generated testbench chain (tb_chain.cpp); simulation only.
 #ifndef PBDCAE_TB_COMMON_H
 #define PBDCAE_TB_COMMON_H
 #include <cstdint>
-#include <map>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "pbdcae_types.h"
+#include "tb_api.h"
 
 namespace pbdcae_tb {
-
-typedef std::map<std::string, std::vector<int32_t> > Boundaries;
 
 // After a frame: every stream drained (only the checking stand-in can tell).
 inline void check_streams_clean() {

@@ -10,7 +10,10 @@
 #include <string>
 #include <vector>
 
-#include "tb_chain.h"
+#include <cstdint>
+#include <stdexcept>
+
+#include "tb_api.h"
 
 using namespace pbdcae_tb;
 
@@ -74,7 +77,7 @@ int main(int argc, char** argv) {
                 expected.push_back(e);
             }
         }
-        if (height != kHeight || width != kWidth)
+        if (height != project_info().height || width != project_info().width)
             throw std::runtime_error("vectors are for a different frame size");
         if (pixels.size() != (size_t)frames * height * width * 3)
             throw std::runtime_error("frames file has the wrong size");
@@ -90,12 +93,9 @@ int main(int argc, char** argv) {
         std::vector<int32_t> top;
         try {
             run_stages(frame, got);
-            check_streams_clean();
             top = run_top(frame);
-            check_streams_clean();
         } catch (const std::exception& ex) {
             std::printf("frame %u: C-SIM ERROR: %s\n", f, ex.what());
-            forget_stream_errors();
             failed++;
             continue;
         }

@@ -1,0 +1,34 @@
+// What a generated project's testbench chain (tb_chain.cpp) offers to the generic
+// testbench main and the pybind11 binding.  Standard C++ only, so those two
+// compile once for every project.
+#ifndef PBDCAE_TB_API_H
+#define PBDCAE_TB_API_H
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace pbdcae_tb {
+
+typedef std::map<std::string, std::vector<int32_t> > Boundaries;
+
+struct ProjectInfo {
+    unsigned height, width, features;
+    unsigned num_boundaries;
+    const char* const* boundary_names;
+    const unsigned* boundary_sizes;
+};
+
+const ProjectInfo& project_info();
+
+// The stages of pbdcae_encoder one after another (the functions the top calls),
+// recording every layer boundary and the output beats ("axis_out").
+// Throws std::runtime_error on a stream read while empty, a stream left holding
+// data, or a wrong TLAST.
+void run_stages(const uint8_t* frame, Boundaries& out);
+
+// The top function itself: AXI4-Stream frame in, feature integers out.
+std::vector<int32_t> run_top(const uint8_t* frame);
+
+}  // namespace pbdcae_tb
+#endif
