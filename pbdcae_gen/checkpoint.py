@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import os
 import pickle
+import re
 import tempfile
+import warnings
 import zipfile
 
 import torch
@@ -44,11 +46,14 @@ def load_checkpoint(path: str) -> tuple[PBDCAE, dict]:
     if not os.path.isfile(path):
         raise PbdcaeError(f"{path}: no such file")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # torch's pickle-protocol notes are not for the user
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        raise PbdcaeError(f"{path}: refused, the pickle holds more than plain data "
-                          f"(would execute code; expected a pbdcae checkpoint) [{first[:120]}]") from None
+        detail = next((ln.strip() for ln in str(exc).splitlines() if "GLOBAL" in ln), "")
+        detail = re.sub(r"\s*was not an allowed global.*", "", detail)
+        raise PbdcaeError(f"{path}: refused, the pickle holds more than plain data and could execute code "
+                          f"(expected a pbdcae checkpoint){': ' + detail if detail else ''}") from None
     except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
         raise PbdcaeError(f"{path}: not a checkpoint torch can read as data ({str(exc).splitlines()[0][:160]})") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:

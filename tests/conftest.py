@@ -1,0 +1,48 @@
+"""Shared fixtures: random models, bundles and generated/compiled projects, cached per session."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pbdcae_gen.config import ModelConfig, preset
+from pbdcae_gen.export import model_to_bundle
+from pbdcae_gen.hls_project import write_project
+from pbdcae_gen.hw_plan import make_plan
+from pbdcae_gen.random_model import random_model
+from pbdcae_gen.vectors import test_frames as make_test_frames
+
+_models: dict = {}
+_projects: dict = {}
+
+
+def config_of(name: str | ModelConfig) -> ModelConfig:
+    return name if isinstance(name, ModelConfig) else preset(name)
+
+
+def get_model(cfg, seed=0, **init):
+    key = (config_of(cfg), seed, tuple(sorted(init.items())))
+    if key not in _models:
+        _models[key] = random_model(config_of(cfg), seed, **init)
+    return _models[key]
+
+
+@pytest.fixture(scope="session")
+def project_factory(tmp_path_factory):
+    """project_factory(cfg, seed=0, folding=None, **init) -> (project path, bundle)."""
+    def make(cfg, seed=0, folding=None, vectors=4, **init):
+        key = (config_of(cfg), seed, tuple(sorted((folding or {}).items())), vectors, tuple(sorted(init.items())))
+        if key not in _projects:
+            bundle = model_to_bundle(get_model(cfg, seed, **init))
+            plan = make_plan(bundle, folding)
+            c = config_of(cfg)
+            out = tmp_path_factory.mktemp("hls") / "proj"
+            frames = make_test_frames(vectors, c.height, c.width, seed)
+            write_project(plan, str(out), "test", frames=frames)
+            _projects[key] = (out, bundle)
+        return _projects[key]
+    return make
+
+
+def frames_for(cfg, n_random: int, seed: int = 5) -> np.ndarray:
+    c = config_of(cfg)
+    return make_test_frames(3 + n_random, c.height, c.width, seed)

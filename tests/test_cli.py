@@ -1,0 +1,135 @@
+"""pbdcae-gen end to end in a temp dir, and its handling of bad input."""
+import os
+import pickle
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from pbdcae_gen.checkpoint import load_checkpoint, save_checkpoint
+
+from conftest import get_model
+
+
+def run(*args, cwd):
+    proc = subprocess.run([sys.executable, "-m", "pbdcae_gen.cli", *args], cwd=cwd, capture_output=True, text=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def assert_clean_error(rc, err, *needles):
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pbdcae-gen: error: "), err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+@pytest.mark.csim
+def test_init_export_csim(tmp_path):
+    rc, out, err = run("init", "--preset", "tiny", "--seed", "1", "-o", "m.pt", cwd=tmp_path)
+    assert rc == 0, err
+    rc, out, err = run("export", "m.pt", "-o", "build/hls", "--fold", "conv2=7x5", cwd=tmp_path)
+    assert rc == 0, err
+    assert "estimate" in out and "conv2       7     5" in out
+    for f in ("run_hls.tcl", "README.md", "project.json", "bundle.pbb", "src/pbdcae_encoder.cpp",
+              "src/layers.cpp", "src/weights/fc1.h", "src/kernels/mvau.h", "tb/tb_main.cpp", "tb/vectors/index.txt"):
+        assert (tmp_path / "build/hls" / f).is_file(), f
+    tcl = (tmp_path / "build/hls/run_hls.tcl").read_text()
+    assert "xczu9eg-ffvb1156-2-e" in tcl and "csynth_design" in tcl and "export_design -format ip_catalog" in tcl
+    rc, out, err = run("csim", "build/hls", "--frames", "5", cwd=tmp_path)
+    assert rc == 0, out + err
+    assert "bit-exact at every layer boundary" in out and "4 passed, 0 failed" in out
+    # an existing output folder is refused without --force, replaced with it
+    rc, out, err = run("export", "m.pt", "-o", "build/hls", cwd=tmp_path)
+    assert_clean_error(rc, err, "already exists", "--force")
+    rc, out, err = run("export", "m.pt", "-o", "build/hls", "--force", cwd=tmp_path)
+    assert rc == 0, err
+    assert not [p for p in os.listdir(tmp_path / "build") if p.startswith(".")]
+
+
+def test_report_paper_table_one(tmp_path):
+    save_checkpoint(get_model("paper"), str(tmp_path / "p.pt"))
+    rc, out, err = run("report", "p.pt", cwd=tmp_path)
+    assert rc == 0, err
+    rows = {ln.split()[0]: ln.split() for ln in out.splitlines() if ln.strip()}
+    assert rows["Conv1"][-4:] == ["3.38", "KB", "0.105", "KB"]
+    assert rows["FC1"][-4:] == ["50.2", "MB", "1.57", "MB"]
+    assert rows["FC2"][-4:] == ["256", "KB", "8.00", "KB"]
+    assert rows["LSTM2"][-4:] == ["316", "KB", "316", "KB"]
+    assert rows["Total"][-4:] == ["51.3", "MB", "2.20", "MB"]
+    fps = float(out.split("estimated frame rate:")[1].split()[0])
+    assert fps >= 30, "default folding must reach 30 fps (estimate)"
+    assert "estimate" in out
+
+
+def test_bad_checkpoints(tmp_path):
+    (tmp_path / "junk.pt").write_bytes(b"\x00garbage" * 10)
+    rc, _, err = run("export", "junk.pt", "-o", "out", cwd=tmp_path)
+    assert_clean_error(rc, err, "junk.pt")
+    assert not (tmp_path / "out").exists()
+
+    # a pickle that would run code is refused and never run
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    with open(tmp_path / "evil.pt", "wb") as fh:
+        pickle.dump({"format": "pbdcae-checkpoint", "x": Evil()}, fh)
+    torch.save({"payload": Evil()}, tmp_path / "evil2.pt")
+    for name in ("evil.pt", "evil2.pt"):
+        rc, _, err = run("export", name, "-o", "out", cwd=tmp_path)
+        assert_clean_error(rc, err, name)
+        assert not marker.exists(), "the checkpoint's code was executed"
+
+    model = get_model("tiny")
+    save_checkpoint(model, str(tmp_path / "ok.pt"))
+    payload = torch.load(tmp_path / "ok.pt", weights_only=True)
+
+    other = dict(payload, config=dict(payload["config"], conv_channels=[6, 7]))
+    torch.save(other, tmp_path / "arch.pt")
+    rc, _, err = run("export", "arch.pt", "-o", "out", cwd=tmp_path)
+    assert_clean_error(rc, err, "arch.pt", "convs.0.weight", "shape")
+
+    extra = dict(payload, state_dict=dict(payload["state_dict"], **{"convs.0.bias": torch.zeros(5)}))
+    torch.save(extra, tmp_path / "extra.pt")
+    rc, _, err = run("export", "extra.pt", "-o", "out", cwd=tmp_path)
+    assert_clean_error(rc, err, "unsupported layer", "convs.0.bias")
+
+    for key in ("convs.1.weight", "fcs.0.bn.running_var"):
+        sd = dict(payload["state_dict"])
+        sd[key] = sd[key].clone()
+        sd[key].view(-1)[0] = float("nan")
+        torch.save(dict(payload, state_dict=sd), tmp_path / "nan.pt")
+        rc, _, err = run("export", "nan.pt", "-o", "out", cwd=tmp_path)
+        assert_clean_error(rc, err, key, "NaN")
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_folding_and_fp_variant(tmp_path):
+    save_checkpoint(get_model("tiny"), str(tmp_path / "ok.pt"))
+    rc, _, err = run("export", "ok.pt", "-o", "out", "--fold", "conv2=3x5", cwd=tmp_path)
+    assert_clean_error(rc, err, "conv2", "PE=3", "7 output channels")
+    rc, _, err = run("export", "ok.pt", "-o", "out", "--fold", "conv2=7x2", cwd=tmp_path)
+    assert_clean_error(rc, err, "conv2", "SIMD=2", "5 lanes")
+    rc, _, err = run("export", "ok.pt", "-o", "out", "--fold", "conv9=1x1", cwd=tmp_path)
+    assert_clean_error(rc, err, "conv9")
+    rc, _, err = run("export", "ok.pt", "-o", "out", "--fold", "conv2", cwd=tmp_path)
+    assert_clean_error(rc, err, "LAYER=PExSIMD")
+    rc, _, err = run("init", "--preset", "tiny", "--variant", "fp", "-o", "fp.pt", cwd=tmp_path)
+    assert rc == 0
+    rc, _, err = run("export", "fp.pt", "-o", "out", cwd=tmp_path)
+    assert_clean_error(rc, err, "'fp'", "float encoder")
+    assert not (tmp_path / "out").exists()
+
+
+def test_checkpoint_roundtrip(tmp_path):
+    model = get_model("tiny")
+    save_checkpoint(model, str(tmp_path / "a.pt"), {"note": "x"})
+    loaded, meta = load_checkpoint(str(tmp_path / "a.pt"))
+    assert meta == {"note": "x"}
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, loaded.state_dict()[k])
