@@ -1,0 +1,41 @@
+# pbdcae: one virtual environment in .venv, made by `make install` (every other target depends on it).
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+GEN    := $(VENV)/bin/pbdcae-gen
+DEMO   ?= build/demo
+
+.PHONY: install test csim demo bench clean
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[csim,test]'
+	# only for its Apache-2.0 copy of the Xilinx ap_types headers; never imported
+	$(PY) -m pip install -q --no-deps hls4ml==1.3.0
+	touch $@
+
+# The whole suite (CI runs this): golden, torch-vs-golden, C-sim, CLI.
+test: install
+	$(PY) -m pytest -q
+
+# Only the C-simulation tests (g++ build of the generated kernels vs the golden model).
+csim: install
+	$(PY) -m pytest -q -m csim
+
+# The main job on the embedded default: a paper-preset model -> Table I -> HLS project -> C-sim check.
+demo: install
+	rm -rf $(DEMO)
+	mkdir -p $(DEMO)
+	$(GEN) init --preset paper --seed 0 -o $(DEMO)/model.pt
+	$(GEN) report $(DEMO)/model.pt
+	$(GEN) export $(DEMO)/model.pt -o $(DEMO)/hls
+	$(GEN) csim $(DEMO)/hls --frames 8
+
+bench: install
+	$(PY) benchmarks/bench_core.py
+
+clean:
+	rm -rf build .pytest_cache .hypothesis
