@@ -56,11 +56,6 @@ class Layer:
     def fan_in(self) -> int:
         return 0 if self.weights is None else int(self.weights.shape[1])
 
-    def acc_range(self) -> tuple[int, int]:
-        """Bounds of the integer accumulator (inclusive)."""
-        top = 255 * self.fan_in if self.input == "uint8" else self.fan_in
-        return -top, top
-
 
 @dataclass
 class Bundle:
@@ -156,6 +151,15 @@ def _read_array(zf: zipfile.ZipFile, path: str, member: str, dtype, shape) -> np
 
 def read_bundle(path: str) -> Bundle:
     """Read and check a bundle; every inconsistency is a BundleError naming the field."""
+    try:
+        return _read_bundle(path)
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, BundleError):
+            raise
+        raise BundleError(f"{path}: manifest.json is malformed (missing or invalid field {exc})") from None
+
+
+def _read_bundle(path: str) -> Bundle:
     try:
         zf = zipfile.ZipFile(path)
     except (OSError, zipfile.BadZipFile) as exc:

@@ -77,3 +77,21 @@ def test_frame_checks():
         run_encoder(b, np.zeros((22, 21, 3), np.uint8))
     with pytest.raises(FrameError, match="dtype"):
         run_encoder(b, np.zeros((23, 21, 3), np.float32))
+
+
+def test_malformed_manifest(tmp_path):
+    import json
+    b = model_to_bundle(get_model("tiny"))
+    p = tmp_path / "b.pbb"
+    write_bundle(b, str(p))
+    with zipfile.ZipFile(p) as zin:
+        man = json.loads(zin.read("manifest.json"))
+        members = {n: zin.read(n) for n in zin.namelist()}
+    del man["layers"][0]["fan_in"]
+    members["manifest.json"] = json.dumps(man).encode()
+    q = tmp_path / "c.pbb"
+    with zipfile.ZipFile(q, "w") as zout:
+        for n, data in members.items():
+            zout.writestr(n, data)
+    with pytest.raises(BundleError, match="fan_in"):
+        read_bundle(str(q))
