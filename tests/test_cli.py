@@ -133,3 +133,17 @@ def test_checkpoint_roundtrip(tmp_path):
     assert meta == {"note": "x"}
     for k, v in model.state_dict().items():
         assert torch.equal(v, loaded.state_dict()[k])
+
+
+def test_report_and_export_from_bundle(tmp_path):
+    from golden import write_bundle
+    from pbdcae_gen.export import model_to_bundle
+    write_bundle(model_to_bundle(get_model("small")), str(tmp_path / "s.pbb"))
+    rc, out, err = run("report", "s.pbb", cwd=tmp_path)
+    assert rc == 0, err
+    assert "Conv3" in out and "estimated frame rate" in out
+    rc, out, err = run("export", "s.pbb", "-o", "hls", "--vectors", "2", cwd=tmp_path)
+    assert rc == 0, err
+    idx = (tmp_path / "hls/tb/vectors/index.txt").read_text().splitlines()
+    assert idx[0] == "frames 2 19 17 frames.u8"
+    assert any(line.startswith("boundary conv3 ") for line in idx)
