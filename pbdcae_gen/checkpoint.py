@@ -20,7 +20,11 @@ CHECKPOINT_FORMAT = "pbdcae-checkpoint"
 CHECKPOINT_VERSION = 1
 
 
-def save_checkpoint(model: PBDCAE, path: str, meta: dict | None = None) -> None:
+def save_checkpoint(model: PBDCAE, path: str, meta: dict | None = None, train_state: dict | None = None) -> None:
+    """One file, written under a temporary name and renamed: a kill at any moment
+    leaves either the previous checkpoint or this one.  `train_state` (optimizer,
+    position in the run) travels in the same file so that model and optimizer
+    can never come from different steps."""
     payload = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
@@ -28,6 +32,12 @@ def save_checkpoint(model: PBDCAE, path: str, meta: dict | None = None) -> None:
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "meta": meta or {},
     }
+    if train_state is not None:
+        payload["train_state"] = train_state
+    atomic_torch_save(payload, path)
+
+
+def atomic_torch_save(payload, path: str) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".ckpt-", suffix=".pt", dir=folder)
@@ -41,8 +51,18 @@ def save_checkpoint(model: PBDCAE, path: str, meta: dict | None = None) -> None:
         raise
 
 
-def load_checkpoint(path: str) -> tuple[PBDCAE, dict]:
-    """Returns (model in eval mode, meta).  Every problem is a PbdcaeError naming path and field."""
+def resolve_model_path(path: str) -> str:
+    """A run folder (from `train dcae`) stands for its model.pt."""
+    if os.path.isdir(path):
+        inner = os.path.join(path, "model.pt")
+        if not os.path.isfile(inner):
+            raise PbdcaeError(f"{path}: a folder without model.pt (expected a training run folder or a checkpoint)")
+        return inner
+    return path
+
+
+def read_payload(path: str) -> dict:
+    """The checkpoint's dict, loaded as data only."""
     if not os.path.isfile(path):
         raise PbdcaeError(f"{path}: no such file")
     try:
@@ -58,6 +78,14 @@ def load_checkpoint(path: str) -> tuple[PBDCAE, dict]:
         raise PbdcaeError(f"{path}: not a checkpoint torch can read as data ({str(exc).splitlines()[0][:160]})") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise PbdcaeError(f"{path}: not a pbdcae checkpoint (expected a dict with format={CHECKPOINT_FORMAT!r})")
+    return payload
+
+
+def load_checkpoint(path: str, with_payload: bool = False):
+    """Returns (model in eval mode, meta) [+ the raw payload].  Every problem is a
+    PbdcaeError naming path and field.  A run folder means its model.pt."""
+    path = resolve_model_path(path)
+    payload = read_payload(path)
     if payload.get("version") != CHECKPOINT_VERSION:
         raise PbdcaeError(f"{path}: checkpoint version {payload.get('version')!r}, expected {CHECKPOINT_VERSION}")
     if not isinstance(payload.get("config"), dict):
@@ -90,4 +118,5 @@ def load_checkpoint(path: str) -> tuple[PBDCAE, dict]:
     model.load_state_dict(state)
     model.eval()
     meta = payload.get("meta", {})
-    return model, meta if isinstance(meta, dict) else {}
+    meta = meta if isinstance(meta, dict) else {}
+    return (model, meta, payload) if with_payload else (model, meta)

@@ -1,4 +1,4 @@
-"""pbdcae-gen: init, report, export, csim.
+"""pbdcae-gen: init, report, export, csim, data, train, eval.
 
 Every user error ends as one line on stderr, 'pbdcae-gen: error: ...', exit status 2.
 """
@@ -16,6 +16,8 @@ def _load_bundle_or_checkpoint(path: str):
     """(bundle, source description).  A .pbb bundle is read without torch."""
     import zipfile
     from golden import read_bundle
+    from .checkpoint import resolve_model_path
+    path = resolve_model_path(path)
     p = Path(path)
     if not p.is_file():
         raise PbdcaeError(f"{path}: no such file")
@@ -53,7 +55,9 @@ def cmd_init(args) -> None:
 def _config_of(path: str):
     """Config of a checkpoint, or of a bundle (its recorded config)."""
     import zipfile
+    from .checkpoint import resolve_model_path
     from .config import ModelConfig
+    path = resolve_model_path(path)
     p = Path(path)
     if zipfile.is_zipfile(p):
         with zipfile.ZipFile(p) as zf:
@@ -126,6 +130,73 @@ def cmd_csim(args) -> None:
     print("bit-exact at every layer boundary")
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+        if h < 8 or w < 8:
+            raise ValueError
+        return h, w
+    except ValueError:
+        raise PbdcaeError(f"--size {text!r}: expected HEIGHTxWIDTH, each at least 8, e.g. 142x142") from None
+
+
+def _size_of(args) -> tuple[int, int]:
+    if args.preset:
+        from .config import preset
+        cfg = preset(args.preset)
+        return cfg.height, cfg.width
+    return _size(args.size)
+
+
+def cmd_data_synth(args) -> None:
+    from .synthesize import synthesize
+    if args.episodes < 1 or args.length < 20:
+        raise PbdcaeError("--episodes must be >= 1 and --length >= 20")
+    h, w = _size_of(args)
+    r = synthesize(args.output, args.episodes, args.seed, h, w, args.length, progress=not args.quiet,
+                   force=args.force)
+    print(f"wrote {args.output}: {r['episodes']} episodes, {r['frames']} frames of {h}x{w} "
+          f"({r['frames'] / r['seconds']:.0f} frames/s); scripted fold succeeded in {r['fold_success']}")
+
+
+def cmd_data_import(args) -> None:
+    from . import importers
+    h, w = _size_of(args)
+    if args.kind == "frames":
+        r = importers.import_frames(args.sources, args.output, h, w, val_every=args.val_every,
+                                    rate_hz=args.rate, force=args.force)
+    else:
+        r = importers.import_rosbags(args.sources, args.output, h, w, image_topic=args.image_topic,
+                                     joint_topic=args.joint_topic, gripper_topic=args.gripper_topic,
+                                     joint_names=args.joint_names, rate_hz=args.rate,
+                                     val_every=args.val_every, force=args.force)
+    print(f"wrote {args.output}: {r['episodes']} episode(s), {r['frames']} frames of {h}x{w}")
+
+
+def cmd_data_show(args) -> None:
+    from .show import show_episode
+    out = show_episode(args.data, args.episode, args.output, frames=args.frames)
+    print(f"wrote {out}")
+
+
+def cmd_train_dcae(args) -> None:
+    from .train_dcae import TrainSettings, train
+    s = TrainSettings(data=args.data, output=args.output, variant=args.variant, preset=args.preset,
+                      epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
+                      frames_per_epoch=args.frames_per_epoch, val_frames=args.val_frames,
+                      checkpoint_every=args.checkpoint_every, device=args.device, workers=args.workers,
+                      threads=args.threads, resume=args.resume, force=args.force, progress=not args.quiet)
+    r = train(s)
+    if r.get("world_size", 1) == 1 or int(__import__("os").environ.get("RANK", "0")) == 0:
+        print(f"{args.output}: {r.get('epoch', 0)} epoch(s), {r.get('global_step', 0)} steps, "
+              f"val PSNR {r.get('val_psnr_db', float('nan')):.2f} dB on the per-epoch validation subset")
+
+
+def cmd_eval_dcae(args) -> None:
+    from .eval_dcae import evaluate
+    evaluate(args.runs, args.data, args.output, max_frames=args.max_frames, figure_frames=args.figure_frames)
+
+
 def _fold_options(p: argparse.ArgumentParser) -> None:
     from .hw_plan import DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS
     p.add_argument("--fold", action="append", default=[], metavar="LAYER=PExSIMD",
@@ -164,6 +235,72 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random test frames")
     _fold_options(p)
     p.set_defaults(func=cmd_export)
+
+    data = sub.add_parser("data", help="demonstration files: synthesize, import, show").add_subparsers(
+        dest="data_command", required=True)
+    p = data.add_parser("synth", help="paper-shaped synthetic cloth-folding demonstrations")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--episodes", type=int, default=75)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--size", default="142x142", help="frame HEIGHTxWIDTH")
+    p.add_argument("--preset", choices=sorted(PRESETS), help="frame size of this model preset (overrides --size)")
+    p.add_argument("--length", type=int, default=440, help="nominal steps per episode (10 Hz)")
+    p.add_argument("--force", action="store_true", help="replace an existing file")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_data_synth)
+
+    p = data.add_parser("import", help="import recordings: a folder of episode folders, or ROS 1/2 bags")
+    p.add_argument("kind", choices=["frames", "rosbag"])
+    p.add_argument("sources", nargs="+", help="frames: one folder holding episode folders; rosbag: bag file(s)/folder(s)")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--size", default="142x142", help="model input HEIGHTxWIDTH (centre-crop, then resize)")
+    p.add_argument("--preset", choices=sorted(PRESETS), help="frame size of this model preset (overrides --size)")
+    p.add_argument("--val-every", type=int, default=3, help="every N-th episode (N-1, 2N-1, ...) is validation")
+    p.add_argument("--rate", type=float, default=0.0,
+                   help="resample to this rate in Hz (rosbag: default 10; frames: rate of the recording)")
+    p.add_argument("--image-topic")
+    p.add_argument("--joint-topic")
+    p.add_argument("--gripper-topic")
+    p.add_argument("--joint-names", help="comma-separated names of the 12 JointState joints, in model order")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_data_import)
+
+    p = data.add_parser("show", help="contact sheet and joint plot of one episode (PNG)")
+    p.add_argument("data")
+    p.add_argument("--episode", default="0", help="index or name")
+    p.add_argument("--frames", type=int, default=16, help="frames in the contact sheet")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_data_show)
+
+    tr = sub.add_parser("train", help="training").add_subparsers(dest="train_command", required=True)
+    p = tr.add_parser("dcae", help="train a PB/FP/FB DCAE on a demonstration file")
+    p.add_argument("--data", required=True)
+    p.add_argument("-o", "--output", required=True, help="run folder (model.pt, log.csv, tb/, run.json)")
+    p.add_argument("--variant", default="pb", choices=VARIANTS)
+    p.add_argument("--preset", default="paper", choices=sorted(PRESETS))
+    p.add_argument("--epochs", type=int, default=10, help="total epochs (also with --resume)")
+    p.add_argument("--batch-size", type=int, default=32, help="per process")
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--frames-per-epoch", type=int, default=0, help="0: the whole training split")
+    p.add_argument("--val-frames", type=int, default=256, help="validation frames for the per-epoch PSNR")
+    p.add_argument("--checkpoint-every", type=int, default=0, help="also checkpoint every N steps")
+    p.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
+    p.add_argument("--resume", action="store_true", help="continue the run in the output folder")
+    p.add_argument("--force", action="store_true", help="restart, replacing an existing run")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_train_dcae)
+
+    ev = sub.add_parser("eval", help="evaluation").add_subparsers(dest="eval_command", required=True)
+    p = ev.add_parser("dcae", help="PSNR table and reconstruction figure of trained DCAEs")
+    p.add_argument("runs", nargs="+", help="run folders or checkpoints")
+    p.add_argument("--data", required=True)
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--max-frames", type=int, default=0, help="evenly spaced validation frames (0: all)")
+    p.add_argument("--figure-frames", type=int, default=4)
+    p.set_defaults(func=cmd_eval_dcae)
 
     p = sub.add_parser("csim", help="build the project with g++ and check it against the golden model")
     p.add_argument("project")

@@ -1,0 +1,215 @@
+"""The demonstration file: one chunked HDF5 file (docs/format.md, 'Demonstrations').
+
+    /                      attrs: format='pbdcae-demos', version=1, height, width,
+                                  joint_names (12), gripper_name
+    /episodes/<name>       attrs: rate_hz, source, robot, split ('train' | 'val'), + free-form extras
+        frames   uint8   (T, H, W, 3)  RGB, chunked one frame per chunk, lzf-compressed
+        joints   float32 (T, 12)       degrees, in joint_names order
+        gripper  float32 (T, 1)        0 open .. 1 closed
+
+Writers build the file under a temporary name and rename it when complete, so
+an interrupted import or synthesis never leaves a half-written file behind.
+open_demos() checks everything a reader relies on and names the file, episode
+and field of the first problem.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+
+import h5py
+import numpy as np
+
+from .errors import PbdcaeError
+from .synth.kinematics import GRIPPER_NAME, JOINT_NAMES
+
+FORMAT = "pbdcae-demos"
+VERSION = 1
+SPLITS = ("train", "val")
+
+
+class DemoWriter:
+    """with DemoWriter(path, height, width) as w: w.add_episode(...)  -> path appears complete or not at all."""
+
+    def __init__(self, path: str, height: int, width: int, force: bool = True):
+        self.path, self.height, self.width = str(path), int(height), int(width)
+        if os.path.exists(self.path) and not force:
+            raise PbdcaeError(f"{self.path}: already exists (use --force to replace it)")
+        folder = os.path.dirname(os.path.abspath(self.path))
+        os.makedirs(folder, exist_ok=True)
+        fd, self.tmp = tempfile.mkstemp(prefix=".demos-", suffix=".h5.part", dir=folder)
+        os.close(fd)
+        self.file = h5py.File(self.tmp, "w")
+        a = self.file.attrs
+        a["format"], a["version"] = FORMAT, VERSION
+        a["height"], a["width"] = self.height, self.width
+        a["joint_names"] = np.array(JOINT_NAMES, dtype=h5py.string_dtype())
+        a["gripper_name"] = GRIPPER_NAME
+        self.episodes = self.file.create_group("episodes")
+        self.count = 0
+
+    def add_episode(self, name: str, frames: np.ndarray, joints: np.ndarray, gripper: np.ndarray, *,
+                    rate_hz: float, source: str, robot: str, split: str, **extra) -> None:
+        where = f"{self.path}: episode {name}"
+        frames = np.asarray(frames)
+        joints = np.asarray(joints, dtype=np.float32)
+        gripper = np.asarray(gripper, dtype=np.float32).reshape(-1, 1)
+        check_episode_arrays(where, frames, joints, gripper, self.height, self.width)
+        if split not in SPLITS:
+            raise PbdcaeError(f"{where}: split {split!r}, expected one of {SPLITS}")
+        g = self.episodes.create_group(name)
+        g.create_dataset("frames", data=frames, chunks=(1, self.height, self.width, 3), compression="lzf")
+        g.create_dataset("joints", data=joints)
+        g.create_dataset("gripper", data=gripper)
+        g.attrs.update({"rate_hz": float(rate_hz), "source": source, "robot": robot, "split": split})
+        for k, v in extra.items():
+            g.attrs[k] = v
+        self.count += 1
+
+    def close(self, ok: bool = True) -> None:
+        self.file.close()
+        if ok and self.count:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.tmp, 0o666 & ~umask)        # mkstemp makes 0600; the final file gets the usual mode
+            os.replace(self.tmp, self.path)
+        else:
+            os.unlink(self.tmp)
+            if ok:
+                raise PbdcaeError(f"{self.path}: no episodes to write; nothing written")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close(ok=exc_type is None)
+        return False
+
+
+def check_episode_arrays(where: str, frames, joints, gripper, height: int, width: int) -> None:
+    if frames.dtype != np.uint8:
+        raise PbdcaeError(f"{where}: frames are {frames.dtype}, expected uint8")
+    if frames.ndim != 4 or frames.shape[1:] != (height, width, 3):
+        raise PbdcaeError(f"{where}: frames have shape {frames.shape}, expected (T, {height}, {width}, 3)")
+    t = frames.shape[0]
+    if t < 2:
+        raise PbdcaeError(f"{where}: {t} frame(s), expected at least 2")
+    if joints.shape != (t, len(JOINT_NAMES)):
+        raise PbdcaeError(f"{where}: joints have shape {joints.shape}, expected ({t}, {len(JOINT_NAMES)}) "
+                          f"(one row per frame)")
+    if gripper.shape != (t, 1):
+        raise PbdcaeError(f"{where}: gripper has shape {gripper.shape}, expected ({t}, 1) (one value per frame)")
+    for field, arr in (("joints", joints), ("gripper", gripper)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            row = int(np.argwhere(bad)[0][0])
+            raise PbdcaeError(f"{where}: {field} has {int(bad.sum())} NaN/inf value(s), first at step {row}")
+
+
+@dataclass
+class EpisodeInfo:
+    name: str
+    length: int
+    split: str
+    rate_hz: float
+    source: str
+    robot: str
+
+
+class DemoFile:
+    """A checked, open demonstration file.  Frames stay on disk; joints and gripper are small."""
+
+    def __init__(self, path: str):
+        self.path = str(path)
+        if not os.path.isfile(self.path):
+            raise PbdcaeError(f"{self.path}: no such file")
+        if os.path.getsize(self.path) == 0:
+            raise PbdcaeError(f"{self.path}: empty file, expected a {FORMAT} HDF5 file")
+        try:
+            self.file = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise PbdcaeError(f"{self.path}: not a readable HDF5 file (truncated or another format?): "
+                              f"{str(exc).splitlines()[0][:120]}") from None
+        try:
+            self._check()
+        except PbdcaeError:
+            self.file.close()
+            raise
+        except (OSError, KeyError, ValueError, RuntimeError) as exc:
+            self.file.close()
+            raise PbdcaeError(f"{self.path}: unreadable HDF5 content (truncated?): "
+                              f"{str(exc).splitlines()[0][:120]}") from None
+
+    def _check(self) -> None:
+        a = self.file.attrs
+        if a.get("format") != FORMAT:
+            raise PbdcaeError(f"{self.path}: attribute 'format' is {a.get('format')!r}, expected {FORMAT!r} "
+                              f"(not a pbdcae demonstration file)")
+        if int(a.get("version", -1)) != VERSION:
+            raise PbdcaeError(f"{self.path}: version {a.get('version')!r}, expected {VERSION}")
+        self.height, self.width = int(a["height"]), int(a["width"])
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in a.get("joint_names", [])]
+        if tuple(names) != JOINT_NAMES:
+            raise PbdcaeError(f"{self.path}: joint_names {names}, expected {list(JOINT_NAMES)}")
+        if "episodes" not in self.file or not len(self.file["episodes"]):
+            raise PbdcaeError(f"{self.path}: no episodes (group /episodes missing or empty)")
+        self.episodes: list[EpisodeInfo] = []
+        self.joints: dict[str, np.ndarray] = {}
+        self.gripper: dict[str, np.ndarray] = {}
+        for name in sorted(self.file["episodes"]):
+            g = self.file["episodes"][name]
+            where = f"{self.path}: episode {name}"
+            for field in ("frames", "joints", "gripper"):
+                if field not in g or not isinstance(g[field], h5py.Dataset):
+                    raise PbdcaeError(f"{where}: dataset '{field}' missing")
+            frames = g["frames"]
+            if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[1:] != (self.height, self.width, 3):
+                raise PbdcaeError(f"{where}: frames are {frames.dtype} {frames.shape}, expected uint8 "
+                                  f"(T, {self.height}, {self.width}, 3)")
+            joints, gripper = g["joints"][()], g["gripper"][()]
+            check_episode_arrays(where, _shape_only(frames), joints, gripper, self.height, self.width)
+            split = str(g.attrs.get("split", ""))
+            if split not in SPLITS:
+                raise PbdcaeError(f"{where}: attribute 'split' is {split!r}, expected one of {SPLITS}")
+            self.episodes.append(EpisodeInfo(name, frames.shape[0], split, float(g.attrs.get("rate_hz", 0.0)),
+                                             str(g.attrs.get("source", "")), str(g.attrs.get("robot", ""))))
+            self.joints[name], self.gripper[name] = joints.astype(np.float32), gripper.astype(np.float32)
+
+    def names(self, split: str | None = None) -> list[str]:
+        return [e.name for e in self.episodes if split in (None, e.split)]
+
+    def episode(self, key) -> EpisodeInfo:
+        """By name or by index in sorted order."""
+        if isinstance(key, int):
+            if not 0 <= key < len(self.episodes):
+                raise PbdcaeError(f"{self.path}: episode {key} out of range (0..{len(self.episodes) - 1})")
+            return self.episodes[key]
+        for e in self.episodes:
+            if e.name == key:
+                return e
+        raise PbdcaeError(f"{self.path}: no episode {key!r}")
+
+    def frames(self, name: str, index=slice(None)) -> np.ndarray:
+        return self.file["episodes"][name]["frames"][index]
+
+    def close(self) -> None:
+        self.file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+class _shape_only:
+    """Stands in for a frames array in check_episode_arrays without reading the frames."""
+
+    def __init__(self, ds):
+        self.dtype, self.ndim, self.shape = ds.dtype, ds.ndim, ds.shape
+
+
+def open_demos(path: str) -> DemoFile:
+    return DemoFile(path)

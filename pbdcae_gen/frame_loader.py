@@ -1,0 +1,65 @@
+"""Torch access to a demonstration file's frames, streamed from disk.
+
+Only the index (episode, step) lives in memory; each worker process opens the
+HDF5 file itself on first use (h5py handles must not cross a fork).  Batched
+reads (__getitems__, which torch's DataLoader uses when present) fetch the
+frames of one episode with a single sorted HDF5 read.
+"""
+from __future__ import annotations
+
+import os
+
+import h5py
+import numpy as np
+import torch
+
+from .dataset import DemoFile
+from .errors import PbdcaeError
+
+
+class FrameDataset(torch.utils.data.Dataset):
+    def __init__(self, path: str, split: str | None, height: int, width: int, max_frames: int = 0):
+        self.path = str(path)
+        with DemoFile(self.path) as demos:
+            if (demos.height, demos.width) != (height, width):
+                raise PbdcaeError(f"{self.path}: frames are {demos.height}x{demos.width}, the model expects "
+                                  f"{height}x{width} (synthesize or import with --size {height}x{width})")
+            self.names = demos.names(split)
+            if not self.names:
+                raise PbdcaeError(f"{self.path}: no episodes in split {split!r}")
+            lengths = [demos.episode(n).length for n in self.names]
+        self.index = np.concatenate([np.column_stack([np.full(n, e), np.arange(n)])
+                                     for e, n in enumerate(lengths)]).astype(np.int64)
+        if max_frames and len(self.index) > max_frames:     # evenly spaced subset, deterministic
+            keep = np.linspace(0, len(self.index) - 1, max_frames).round().astype(np.int64)
+            self.index = self.index[keep]
+        self._file, self._pid = None, None
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def _episodes(self):
+        if self._file is None or self._pid != os.getpid():
+            self._file, self._pid = h5py.File(self.path, "r"), os.getpid()
+        return self._file["episodes"]
+
+    def __getitem__(self, i: int) -> torch.Tensor:
+        e, t = self.index[i]
+        return torch.from_numpy(self._episodes()[self.names[e]]["frames"][t])
+
+    def __getitems__(self, indices) -> list:
+        rows = self.index[np.asarray(indices, dtype=np.int64)]
+        out: list = [None] * len(rows)
+        episodes = self._episodes()
+        for e in np.unique(rows[:, 0]):
+            where = np.nonzero(rows[:, 0] == e)[0]
+            steps = rows[where, 1]
+            uniq, inverse = np.unique(steps, return_inverse=True)
+            block = episodes[self.names[e]]["frames"][uniq]      # h5py wants increasing indices
+            for k, j in enumerate(where):
+                out[j] = torch.from_numpy(block[inverse[k]])
+        return out
+
+
+def stack_frames(batch: list) -> torch.Tensor:
+    return torch.stack(batch)

@@ -1,0 +1,76 @@
+"""Per-run bookkeeping shared by the training loops: run.json (the settings a
+--resume must agree with), log.csv (one row per epoch, cut back to the
+checkpoint on resume) and TensorBoard events."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+
+from .errors import PbdcaeError
+
+
+def write_json_atomic(path: str, data) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=folder)
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def check_resume_settings(run_dir: str, settings: dict, must_match: tuple) -> None:
+    path = os.path.join(run_dir, "run.json")
+    if not os.path.isfile(path):
+        raise PbdcaeError(f"{path}: missing, cannot resume (not a training run folder?)")
+    old = json.load(open(path))
+    for key in must_match:
+        if old.get(key) != settings.get(key):
+            raise PbdcaeError(f"{path}: '{key}' was {old.get(key)!r}, this run asks for {settings.get(key)!r}; "
+                              f"--resume must use the same settings")
+
+
+class EpochLog:
+    def __init__(self, run_dir: str, fields: list[str], resume_step: int | None, tensorboard: bool = True):
+        self.path = os.path.join(run_dir, "log.csv")
+        self.fields = fields
+        rows = []
+        if resume_step is not None and os.path.isfile(self.path):
+            with open(self.path, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r.get("global_step", 0)) <= resume_step]
+        fd, tmp = tempfile.mkstemp(prefix=".log-", suffix=".csv", dir=run_dir)
+        with os.fdopen(fd, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+        os.replace(tmp, self.path)
+        self.tb = None
+        if tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:          # tensorboard is a dependency; a broken install only loses the events
+                SummaryWriter = None
+            if SummaryWriter is not None:
+                self.tb = SummaryWriter(os.path.join(run_dir, "tb"), purge_step=resume_step)
+
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        if self.tb is not None:
+            self.tb.add_scalar(tag, value, step)
+
+    def row(self, values: dict) -> None:
+        with open(self.path, "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore").writerow(values)
+            f.flush()
+            os.fsync(f.fileno())
+        if self.tb is not None:
+            step = int(values["global_step"])
+            for k, v in values.items():
+                if k not in ("epoch", "global_step") and isinstance(v, (int, float)):
+                    self.tb.add_scalar(f"epoch/{k}", v, step)
+            self.tb.flush()
+
+    def close(self) -> None:
+        if self.tb is not None:
+            self.tb.close()

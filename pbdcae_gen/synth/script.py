@@ -1,0 +1,107 @@
+"""Scripted demonstrations that look like teleoperation.
+
+The 'operator' moves the right gripper through the fold in Cartesian space:
+over the corner nearest to the right arm, down, close, carry the corner on an
+arc over the towel to the diagonally opposite corner, down, open, up, home.
+Segments follow minimum-jerk profiles with random durations and occasional
+hesitations; the path carries slow hand tremor, the placement a small error,
+the left arm drifts near its rest pose.  Inverse kinematics turns the path into
+joint angles, which get a little low-pass joint noise: those recorded angles
+are what the demonstrator renders, so frames and joints always agree.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import inverse
+from .scene import HOME_TIP, Demonstrator
+
+NOMINAL_LENGTH = 440        # steps per episode (the paper: ~22k steps / 50 episodes)
+RATE_HZ = 10.0
+
+
+def _min_jerk(n: int) -> np.ndarray:
+    t = np.linspace(0.0, 1.0, max(n, 1))
+    return 10 * t ** 3 - 15 * t ** 4 + 6 * t ** 5
+
+
+def _smooth_noise(rng, n: int, dims: int, sigma: float, width: float) -> np.ndarray:
+    """Low-pass Gaussian noise (n, dims) with standard deviation ~sigma, correlation ~width steps."""
+    half = int(3 * width) + 1
+    k = np.exp(-0.5 * (np.arange(-half, half + 1) / width) ** 2)
+    k /= np.sqrt(np.sum(k ** 2))
+    white = rng.normal(size=(n + 2 * half, dims))
+    return sigma * np.stack([np.convolve(white[:, d], k, mode="valid") for d in range(dims)], axis=1)[:n]
+
+
+def scripted_commands(demo: Demonstrator, rng: np.random.Generator, length: int = NOMINAL_LENGTH):
+    """Joint angles (T, 12) in degrees and gripper commands (T,) for one fold of demo's towel."""
+    towel = demo.towel
+    corners = towel.corners()
+    k = int(np.argmin(np.hypot(corners[:, 0] - 0.22, corners[:, 1] + 0.25)))
+    a = corners[k]
+    b = corners[(k + 2) % 4] + rng.normal(0.0, 0.01, size=2)         # placement error
+    scale = length / NOMINAL_LENGTH * rng.uniform(0.88, 1.12)
+    dur = lambda n: max(2, int(round(n * scale * rng.uniform(0.85, 1.15))))   # noqa: E731
+    yaw = float(np.degrees(towel.yaw)) + 45.0 + rng.normal(0.0, 5.0)
+
+    home = HOME_TIP["r"]
+    above_a = np.array([*a, rng.uniform(0.07, 0.10)])
+    at_a = np.array([*a, 0.008])
+    at_b = np.array([*b, 0.012])
+    lift = rng.uniform(0.09, 0.14)
+
+    path, grip = [], []
+
+    def move(p0, p1, n, g):
+        tau = _min_jerk(n)[:, None]
+        path.extend(p0 + (p1 - p0) * tau)
+        grip.extend([g] * n)
+
+    def hold(p, n, g):
+        path.extend([p] * n)
+        grip.extend([g] * n)
+
+    def hesitate(p, g):
+        if rng.random() < 0.35:
+            hold(p, int(rng.integers(3, 15)), g)
+
+    move(home, above_a, dur(90), 0.0)
+    hesitate(above_a, 0.0)
+    move(above_a, at_a, dur(35), 0.0)
+    hold(at_a, dur(12), 1.0)                             # close: the gripper command steps to 1
+    n = dur(140)
+    tau = _min_jerk(n)
+    carry = at_a + (at_b - at_a) * tau[:, None]
+    carry[:, 2] = at_a[2] + (at_b[2] - at_a[2]) * tau + lift * np.sin(np.pi * tau)
+    path.extend(carry)
+    grip.extend([1.0] * n)
+    hesitate(at_b, 1.0)
+    hold(at_b, dur(12), 0.0)                             # open
+    up = at_b + np.array([0.0, 0.0, 0.09])
+    move(at_b, up, dur(25), 0.0)
+    move(up, home, dur(80), 0.0)
+    hold(home, dur(20), 0.0)
+
+    path = np.array(path)
+    t = len(path)
+    # hand tremor, faded out while the fingers are at the towel so that grasps stay reliable
+    near = np.hypot(*(path[:, :2] - a).T) < 0.03
+    tremor = _smooth_noise(rng, t, 3, 0.004, 6.0) * np.where(near & (path[:, 2] < 0.03), 0.3, 1.0)[:, None]
+    path = path + tremor
+    left = HOME_TIP["l"] + _smooth_noise(rng, t, 3, 0.012, 25.0)
+    joints = np.array([np.concatenate([inverse("r", p, yaw), inverse("l", q, 90.0)]) for p, q in zip(path, left)])
+    joints += _smooth_noise(rng, t, 12, 0.25, 4.0)
+    return joints.astype(np.float32), np.array(grip, dtype=np.float32)
+
+
+def synthesize_episode(height: int, width: int, seed: int, length: int = NOMINAL_LENGTH) -> dict:
+    """One demonstration through the step API: frames (T, H, W, 3) uint8, joints (T, 12)
+    float32 degrees, gripper (T, 1) float32, and the final towel state."""
+    demo = Demonstrator(height, width, seed)
+    joints, grip = scripted_commands(demo, np.random.default_rng([seed, 0x5C21]), length)
+    frames = np.empty((len(joints), height, width, 3), dtype=np.uint8)
+    for i, (j, g) in enumerate(zip(joints, grip)):
+        frames[i] = demo.step(j, g)
+    return {"frames": frames, "joints": joints, "gripper": grip[:, None], "towel": demo.towel.state(),
+            "params": demo.params}

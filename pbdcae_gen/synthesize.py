@@ -1,0 +1,36 @@
+"""`pbdcae-gen data synth`: paper-shaped synthetic demonstrations into a demonstration file.
+
+Episode i uses seed (seed, i), so any episode can be regenerated alone; every
+third episode (i % 3 == 2) is validation, which gives the paper's 50 / 25
+split for 75 episodes.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .dataset import DemoWriter
+from .synth.script import NOMINAL_LENGTH, RATE_HZ, synthesize_episode
+
+
+def episode_seed(seed: int, index: int) -> int:
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def synthesize(path: str, episodes: int, seed: int, height: int = 142, width: int = 142,
+               length: int = NOMINAL_LENGTH, progress: bool = True, force: bool = True) -> dict:
+    from tqdm import tqdm
+    t0, frames, successes = time.time(), 0, 0
+    with DemoWriter(path, height, width, force=force) as w:
+        for i in tqdm(range(episodes), desc="synth", unit="ep", disable=not progress):
+            s = episode_seed(seed, i)
+            ep = synthesize_episode(height, width, s, length)
+            w.add_episode(f"ep{i:04d}", ep["frames"], ep["joints"], ep["gripper"], rate_hz=RATE_HZ,
+                          source="synthetic", robot="pbdcae-synth (Nextage-Open-like, 2x6 DoF)",
+                          split="val" if i % 3 == 2 else "train", seed=s,
+                          fold_success=bool(ep["towel"]["success"]),
+                          fold_error_m=float(ep["towel"]["fold_error_m"]))
+            frames += len(ep["frames"])
+            successes += bool(ep["towel"]["success"])
+    return {"episodes": episodes, "frames": frames, "seconds": time.time() - t0, "fold_success": successes}

@@ -1,0 +1,205 @@
+"""`pbdcae-gen train dcae`: the reconstruction training of the PB-DCAE (and of the
+FP and FB variants, same recipe).
+
+Recipe: loss = mean squared error between the decoder's sigmoid output and the
+frame scaled to [0, 1]; Adam (lr 1e-3 by default); latent weights of binarized
+layers clipped to [-1, 1] after each step; batch 32.  An epoch is the training
+split (or --frames-per-epoch frames of it) in an order fixed by (seed, epoch).
+
+Reproducible and resumable: the model is initialized from --seed, the data
+order of every epoch is a function of (seed, epoch), and nothing else is
+random, so the checkpoint (model + optimizer + position in the epoch, one file
+written atomically) lets --resume continue as if never stopped.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .checkpoint import load_checkpoint, save_checkpoint
+from .config import preset
+from .distributed import Dist, barrier, same_on_all_ranks, setup, teardown
+from .errors import PbdcaeError
+from .frame_loader import FrameDataset, stack_frames
+from .metrics import psnr_db, reconstruct
+from .model import PBDCAE
+from .runlog import EpochLog, check_resume_settings, write_json_atomic
+
+LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
+              "epoch_s", "frames_per_s", "wall_s"]
+RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "seed", "frames_per_epoch", "world_size")
+
+
+@dataclass
+class TrainSettings:
+    data: str
+    output: str
+    variant: str = "pb"
+    preset: str = "paper"
+    epochs: int = 10
+    batch_size: int = 32
+    lr: float = 1e-3
+    seed: int = 0
+    frames_per_epoch: int = 0        # 0: the whole training split
+    val_frames: int = 256            # evenly spaced validation frames for the per-epoch PSNR
+    checkpoint_every: int = 0        # steps; 0: only at the end of each epoch
+    device: str = "auto"
+    workers: int = 0
+    threads: int = 0                 # torch CPU threads; 0: torch's default
+    resume: bool = False
+    force: bool = False
+    progress: bool = True
+    world_size: int = 1
+
+
+def epoch_order(seed: int, epoch: int, n: int, frames_per_epoch: int) -> np.ndarray:
+    order = np.random.default_rng([seed, epoch, 0xDCAE]).permutation(n)
+    return order[:frames_per_epoch] if frames_per_epoch else order
+
+
+def rank_batches(order: np.ndarray, batch_size: int, d: Dist) -> list[np.ndarray]:
+    """This rank's batches: every world-th frame, cut to whole batches (BN needs > 1 sample)."""
+    mine = order[d.rank::d.world]
+    per_rank = len(order) // d.world
+    mine = mine[:per_rank]
+    batches = [mine[i:i + batch_size] for i in range(0, len(mine), batch_size)]
+    return [b for b in batches if len(b) > 1]
+
+
+def train(s: TrainSettings, stop_after_steps: int = 0) -> dict:
+    """Runs (or resumes) training; returns a summary.  stop_after_steps > 0 stops
+    abruptly after that many steps of this invocation, without saving (tests use
+    it to stand for a kill)."""
+    d = setup(s.device)
+    try:
+        return _train(s, d, stop_after_steps)
+    finally:
+        teardown(d)
+
+
+def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
+    s.world_size = d.world
+    if s.threads:
+        torch.set_num_threads(s.threads)
+    if s.epochs < 1 or s.batch_size < 2 or s.lr <= 0:
+        raise PbdcaeError("--epochs must be >= 1, --batch-size >= 2 and --lr > 0")
+    cfg = preset(s.preset, s.variant)
+    ckpt_path = os.path.join(s.output, "model.pt")
+    settings = asdict(s)
+    if s.resume:
+        check_resume_settings(s.output, settings, RESUME_MUST_MATCH)
+    elif os.path.exists(ckpt_path) and not s.force:
+        raise PbdcaeError(f"{ckpt_path}: already exists (use --resume to continue the run or --force to restart)")
+
+    train_set = FrameDataset(s.data, "train", cfg.height, cfg.width)
+    val_set = FrameDataset(s.data, "val", cfg.height, cfg.width, max_frames=s.val_frames)
+    if len(train_set) // d.world < 2:
+        raise PbdcaeError(f"{s.data}: only {len(train_set)} training frame(s)")
+
+    torch.manual_seed(s.seed)
+    model = PBDCAE(cfg).to(d.device)
+    opt = torch.optim.Adam(model.parameters(), lr=s.lr)
+    state = {"epoch": 0, "step_in_epoch": 0, "global_step": 0, "frames_seen": 0, "loss_sum": 0.0,
+             "loss_count": 0, "wall_s": 0.0}
+    if s.resume:
+        model_cpu, _, payload = load_checkpoint(ckpt_path, with_payload=True)
+        if "train_state" not in payload:
+            raise PbdcaeError(f"{ckpt_path}: no 'train_state' (not written by train dcae), cannot resume")
+        if model_cpu.cfg != cfg:
+            raise PbdcaeError(f"{ckpt_path}: config {model_cpu.cfg} differs from preset {s.preset} variant {s.variant}")
+        model.load_state_dict(model_cpu.state_dict())
+        ts = payload["train_state"]
+        opt.load_state_dict(ts["optimizer"])
+        state.update({k: ts[k] for k in state})
+    elif d.main:
+        os.makedirs(s.output, exist_ok=True)
+        write_json_atomic(os.path.join(s.output, "run.json"), settings)
+    barrier(d)
+
+    net = model
+    if d.active:
+        net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[d.device.index] if d.device.type == "cuda" else None)
+    log = EpochLog(s.output, LOG_FIELDS, state["global_step"] if s.resume else None) if d.main else None
+    val_frames = np.stack([f.numpy() for f in val_set.__getitems__(list(range(len(val_set))))])
+
+    def save(meta_extra: dict | None = None):
+        if not d.main:
+            return
+        ts = {"optimizer": opt.state_dict(), **state}
+        meta = {"preset": s.preset, "variant": s.variant, "data": os.path.abspath(s.data),
+                "epoch": state["epoch"], "global_step": state["global_step"], "origin": "pbdcae-gen train dcae",
+                **(meta_extra or {})}
+        save_checkpoint(model, ckpt_path, meta, train_state=ts)
+
+    steps_this_call = 0
+    t_start = time.time()
+    wall_at_start = state["wall_s"]
+    summary = {}
+    from tqdm import tqdm
+    while state["epoch"] < s.epochs:
+        epoch = state["epoch"]
+        batches = rank_batches(epoch_order(s.seed, epoch, len(train_set), s.frames_per_epoch), s.batch_size, d)
+        start = state["step_in_epoch"]
+        loader = torch.utils.data.DataLoader(train_set, batch_sampler=batches[start:], num_workers=s.workers,
+                                             collate_fn=stack_frames)
+        net.train()
+        t_epoch = time.time()
+        frames_epoch = 0
+        bar = tqdm(loader, total=len(batches) - start, desc=f"{s.variant} epoch {epoch + 1}/{s.epochs}",
+                   unit="batch", disable=not (s.progress and d.main), leave=False)
+        for frames in bar:
+            x = frames.to(d.device, non_blocking=True).permute(0, 3, 1, 2).float()
+            recon, _ = net(x)
+            loss = F.mse_loss(recon, x / 255.0)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            model.clip_latent_weights()
+            if not math.isfinite(loss.item()):
+                raise PbdcaeError(f"training diverged at step {state['global_step']}: loss is {loss.item()}")
+            state["step_in_epoch"] += 1
+            state["global_step"] += 1
+            state["frames_seen"] += len(frames) * d.world
+            state["loss_sum"] += loss.item()
+            state["loss_count"] += 1
+            frames_epoch += len(frames) * d.world
+            steps_this_call += 1
+            bar.set_postfix(loss=f"{loss.item():.4f}")
+            if log is not None and state["global_step"] % 10 == 0:
+                log.scalar("step/train_loss", loss.item(), state["global_step"])
+            if stop_after_steps and steps_this_call >= stop_after_steps:
+                return {"stopped_at_step": state["global_step"]}
+            if s.checkpoint_every and state["global_step"] % s.checkpoint_every == 0:
+                state["wall_s"] = wall_at_start + time.time() - t_start
+                save()
+        epoch_s = time.time() - t_epoch
+        train_loss = state["loss_sum"] / max(state["loss_count"], 1)
+        val_psnr = float(np.mean(psnr_db(val_frames, reconstruct(model, val_frames, d.device)))) if d.main else 0.0
+        state.update({"epoch": epoch + 1, "step_in_epoch": 0, "loss_sum": 0.0, "loss_count": 0,
+                      "wall_s": wall_at_start + time.time() - t_start})
+        row = {"epoch": epoch + 1, "global_step": state["global_step"], "frames_seen": state["frames_seen"],
+               "train_loss": round(train_loss, 6),
+               "train_psnr_db": round(10 * math.log10(1.0 / max(train_loss, 1e-12)), 3),
+               "val_psnr_db": round(val_psnr, 3), "lr": s.lr, "epoch_s": round(epoch_s, 2),
+               "frames_per_s": round(frames_epoch / max(epoch_s, 1e-9), 2), "wall_s": round(state["wall_s"], 1)}
+        if log is not None:
+            log.row(row)
+            if s.progress:
+                print(f"{s.variant} epoch {epoch + 1}/{s.epochs}: train loss {train_loss:.5f}, "
+                      f"val PSNR {val_psnr:.2f} dB (on {len(val_frames)} evenly spaced val frames), "
+                      f"{row['frames_per_s']:.1f} frames/s", flush=True)
+        save({"val_psnr_db": round(val_psnr, 3)})
+        summary = row
+    replicas_equal = same_on_all_ranks(d, float(sum(p.double().sum().item() for p in model.parameters())))
+    if not replicas_equal:
+        raise PbdcaeError("DDP replicas diverged: parameters differ between ranks")
+    if log is not None:
+        log.close()
+    barrier(d)
+    return {**summary, "replicas_equal": replicas_equal, "world_size": d.world}
