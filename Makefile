@@ -25,17 +25,22 @@ test: install
 csim: install
 	$(PY) -m pytest -q -m csim
 
-# The main job on the embedded default: a paper-preset model -> Table I -> HLS project -> C-sim check.
+# The main job on the embedded default (paper preset), kept small enough for a CPU:
+# synthetic demonstrations -> train the PB-DCAE briefly -> PSNR -> Table I -> HLS project -> C-sim vs golden.
 demo: install
 	rm -rf $(DEMO)
 	mkdir -p $(DEMO)
-	$(GEN) init --preset paper --seed 0 -o $(DEMO)/model.pt
-	$(GEN) report $(DEMO)/model.pt
-	$(GEN) export $(DEMO)/model.pt -o $(DEMO)/hls
+	$(GEN) data synth -o $(DEMO)/demos.h5 --episodes 6 --length 120 --seed 0 --quiet
+	$(GEN) data show $(DEMO)/demos.h5 --episode 0 -o $(DEMO)/episode0.png
+	$(GEN) train dcae --variant pb --data $(DEMO)/demos.h5 -o $(DEMO)/runs/pb --epochs 1 --frames-per-epoch 512 --quiet
+	$(GEN) eval dcae $(DEMO)/runs/pb --data $(DEMO)/demos.h5 -o $(DEMO)/eval --max-frames 128
+	$(GEN) report $(DEMO)/runs/pb
+	$(GEN) export $(DEMO)/runs/pb -o $(DEMO)/hls
 	$(GEN) csim $(DEMO)/hls --frames 8
 
 bench: install
 	$(PY) benchmarks/bench_core.py
+	$(PY) benchmarks/bench_data.py
 
 clean:
 	rm -rf build .pytest_cache .hypothesis

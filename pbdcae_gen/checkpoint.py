@@ -61,8 +61,8 @@ def resolve_model_path(path: str) -> str:
     return path
 
 
-def read_payload(path: str) -> dict:
-    """The checkpoint's dict, loaded as data only."""
+def read_payload(path: str, fmt: str = CHECKPOINT_FORMAT) -> dict:
+    """The checkpoint's dict, loaded as data only; its 'format' must be `fmt`."""
     if not os.path.isfile(path):
         raise PbdcaeError(f"{path}: no such file")
     try:
@@ -76,8 +76,9 @@ def read_payload(path: str) -> dict:
                           f"(expected a pbdcae checkpoint){': ' + detail if detail else ''}") from None
     except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
         raise PbdcaeError(f"{path}: not a checkpoint torch can read as data ({str(exc).splitlines()[0][:160]})") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise PbdcaeError(f"{path}: not a pbdcae checkpoint (expected a dict with format={CHECKPOINT_FORMAT!r})")
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise PbdcaeError(f"{path}: not a {fmt} file (expected a dict with format={fmt!r}, "
+                          f"found {payload.get('format') if isinstance(payload, dict) else type(payload).__name__!r})")
     return payload
 
 

@@ -1,4 +1,4 @@
-"""pbdcae-gen: init, report, export, csim, data, train, eval.
+"""pbdcae-gen: init, report, export, csim, data, train, eval, run, rollout.
 
 Every user error ends as one line on stderr, 'pbdcae-gen: error: ...', exit status 2.
 """
@@ -82,20 +82,47 @@ def cmd_report(args) -> None:
         print(estimate_table(_plan(bundle, args)))
 
 
+def _policy_host_files(lstm_run: str):
+    """(encoder checkpoint path, {relative path: bytes}) for exporting an LSTM run as one deployable folder."""
+    import json
+    from .checkpoint import load_checkpoint
+    from .features import model_hash
+    from .lstm_checkpoint import load_lstm
+    from .policy import check_pair, npz_bytes, policy_arrays
+    model, norm, payload = load_lstm(lstm_run)
+    enc_path = payload["encoder"]["run"]
+    if not Path(enc_path).exists():
+        raise PbdcaeError(f"{lstm_run}: its encoder {enc_path!r} is missing")
+    encoder, _ = load_checkpoint(enc_path)
+    check_pair(lstm_run, payload, encoder, model_hash(encoder))
+    arrays = policy_arrays(model, norm, payload["encoder"], payload["dims"])
+    info = json.loads(str(arrays["policy_json"]))
+    return enc_path, {"host/lstm.npz": npz_bytes(arrays),
+                      "host/policy.json": (json.dumps(info, indent=2) + "\n").encode()}
+
+
+def _is_lstm_run(path: str) -> bool:
+    p = Path(path)
+    return (p.is_dir() and (p / "lstm.pt").is_file()) or (p.is_file() and p.name == "lstm.pt")
+
+
 def cmd_export(args) -> None:
     from .hls_project import write_project
     from .report import estimate_table
     from .vectors import test_frames
-    bundle, source = _load_bundle_or_checkpoint(args.model)
+    extra, model_path = None, args.model
+    if _is_lstm_run(args.model):
+        model_path, extra = _policy_host_files(args.model)
+    bundle, source = _load_bundle_or_checkpoint(model_path)
     plan = _plan(bundle, args)
     h, w, _ = bundle.input_shape
     if args.vectors < 1:
         raise PbdcaeError("--vectors must be at least 1")
     frames = test_frames(args.vectors, h, w, args.seed)
     t0 = time.time()
-    out = write_project(plan, args.output, source, force=args.force, frames=frames)
+    out = write_project(plan, args.output, source, force=args.force, frames=frames, extra=extra)
     print(f"wrote {out} ({time.time() - t0:.1f} s): Vitis HLS project for {source}, "
-          f"{args.vectors} test vector frame(s)")
+          f"{args.vectors} test vector frame(s){', host/ policy files (LSTM)' if extra else ''}")
     print(estimate_table(plan))
 
 
@@ -195,6 +222,48 @@ def cmd_train_dcae(args) -> None:
 def cmd_eval_dcae(args) -> None:
     from .eval_dcae import evaluate
     evaluate(args.runs, args.data, args.output, max_frames=args.max_frames, figure_frames=args.figure_frames)
+
+
+def cmd_train_lstm(args) -> None:
+    from .train_lstm import LstmSettings, train_lstm
+    s = LstmSettings(encoder=args.encoder, data=args.data, output=args.output, epochs=args.epochs,
+                     batch_size=args.batch_size, lr=args.lr, alpha=args.alpha, beta=args.beta, gamma=args.gamma,
+                     seed=args.seed, clip=args.clip, val_every=args.val_every, device=args.device,
+                     threads=args.threads, resume=args.resume, force=args.force, progress=not args.quiet)
+    r = train_lstm(s)
+    print(f"{args.output}: {r.get('epoch', 0)} epoch(s), loss {r.get('loss', float('nan')):.5f}, "
+          f"multi-step joint RMSE on val {r.get('val_joint_rmse_deg')} deg")
+
+
+def cmd_eval_lstm(args) -> None:
+    from .eval_lstm import evaluate_lstm
+    evaluate_lstm(args.runs, args.data, args.output, episode=args.episode, progress=not args.quiet)
+
+
+def _policy(args):
+    from .policy import Policy
+    if (Path(args.policy) / "project.json").is_file():
+        return Policy.from_project(args.policy, backend=args.backend, color=args.color)
+    return Policy.from_run(args.policy, backend=args.backend, color=args.color)
+
+
+def cmd_run(args) -> None:
+    from .rollout import replay
+    r = replay(_policy(args), args.data, args.episode)
+    t = r["timing_ms"]
+    print(f"replayed episode {r['episode']} ({r['steps']} steps, backend {args.backend}): single-step joint "
+          f"RMSE {r['joint_rmse_deg']:.3f} deg, gripper RMSE {r['gripper_rmse']:.3f}")
+    print(f"per step: preprocess {t['preprocess']:.3f} ms, encoder {t['encoder']:.3f} ms, lstm {t['lstm']:.3f} ms")
+
+
+def cmd_rollout(args) -> None:
+    from .rollout import rollout
+    pol = _policy(args)
+    s = rollout(pol, args.episodes, args.seed, args.steps, pol.height, pol.width, args.output,
+                progress=not args.quiet)
+    print(f"closed loop, {s['episodes']} episode(s) x {s['steps']} steps, backend {args.backend}: "
+          f"fold success {s['successes']}/{s['episodes']} ({100 * s['success_rate']:.0f} %)"
+          + (f"; wrote {args.output}/rollouts.json" if args.output else ""))
 
 
 def _fold_options(p: argparse.ArgumentParser) -> None:
@@ -302,6 +371,52 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--figure-frames", type=int, default=4)
     p.set_defaults(func=cmd_eval_dcae)
 
+    p = tr.add_parser("lstm", help="train the LSTM motion generator on an encoder's features")
+    p.add_argument("--encoder", required=True, help="DCAE run folder or checkpoint")
+    p.add_argument("--data", required=True)
+    p.add_argument("-o", "--output", required=True, help="run folder (lstm.pt, log.csv, tb/, run.json)")
+    p.add_argument("--epochs", type=int, default=300, help="total epochs (also with --resume)")
+    p.add_argument("--batch-size", type=int, default=16, help="episodes per batch")
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--alpha", type=float, default=0.1, help="weight of the multi-step loss Lm")
+    p.add_argument("--beta", type=float, default=1.0, help="weight of the single-step loss Ls")
+    p.add_argument("--gamma", type=float, default=0.1, help="weight of the internal-state loss Lh")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--clip", type=float, default=1.0, help="gradient norm clip")
+    p.add_argument("--val-every", type=int, default=10, help="multi-step validation every N epochs")
+    p.add_argument("--device", default="auto")
+    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--force", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_train_lstm)
+
+    p = ev.add_parser("lstm", help="multi-step joint prediction error of trained LSTMs")
+    p.add_argument("runs", nargs="+")
+    p.add_argument("--data", required=True)
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--episode", type=int, default=0, help="validation episode shown in joints.png")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_eval_lstm)
+
+    for name, helptext in (("run", "replay a recorded episode through the policy (open loop)"),
+                           ("rollout", "closed loop in the synthetic demonstrator")):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--policy", required=True, help="`train lstm` run folder, or an exported folder with host/")
+        p.add_argument("--backend", default="golden", choices=["torch", "golden", "csim", "board"])
+        p.add_argument("--color", default="rgb", choices=["rgb", "bgr"], help="channel order of the frames")
+        if name == "run":
+            p.add_argument("--data", required=True)
+            p.add_argument("--episode", default="0")
+            p.set_defaults(func=cmd_run)
+        else:
+            p.add_argument("--episodes", type=int, default=20)
+            p.add_argument("--steps", type=int, default=480)
+            p.add_argument("--seed", type=int, default=0)
+            p.add_argument("-o", "--output")
+            p.add_argument("--quiet", action="store_true")
+            p.set_defaults(func=cmd_rollout)
+
     p = sub.add_parser("csim", help="build the project with g++ and check it against the golden model")
     p.add_argument("project")
     p.add_argument("--frames", type=int, default=8)
@@ -314,9 +429,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     from golden.bundle import BundleError
     from golden.encoder import FrameError
+    from golden.lstm import LstmFileError
     try:
         args.func(args)
-    except (PbdcaeError, BundleError, FrameError) as exc:
+    except (PbdcaeError, BundleError, FrameError, LstmFileError) as exc:
         print(f"pbdcae-gen: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

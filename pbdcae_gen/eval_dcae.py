@@ -66,7 +66,7 @@ def evaluate(runs: list[str], data: str, output: str, max_frames: int = 0, figur
     out = {"data": os.path.abspath(data), "split": "val", "max_frames": max_frames, "frames": int(len(frames)),
            "metric": "mean over frames of per-frame PSNR, MAX=255, 8-bit reconstruction", "models": results}
     os.makedirs(output, exist_ok=True)
-    write_json_atomic(os.path.join(output, "psnr.json"), out)
+    write_json_atomic(os.path.join(output, "psnr.json"), out, sort_keys=False)   # models in the order given
     _figure(frames[pick], recon_for_fig, [index[i] for i in pick], os.path.join(output, "reconstructions.png"))
     print(f"PSNR over {len(frames)} validation frames of {data} (MAX=255):")
     print(f"  {'model':<10} {'PSNR (dB)':>10} {'std':>7}  run")

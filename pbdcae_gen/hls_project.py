@@ -150,9 +150,10 @@ def render_project(plan: HardwarePlan, folder: Path, source: str) -> None:
 
 
 def write_project(plan: HardwarePlan, out_dir: str, source: str, force: bool = False,
-                  frames: np.ndarray | None = None) -> Path:
+                  frames: np.ndarray | None = None, extra: dict | None = None) -> Path:
     """Render into a temp folder beside out_dir, then rename: never a half-written project.
-    frames: test vectors for tb/vectors (uint8 (N, H, W, 3)), run through the golden model."""
+    frames: test vectors for tb/vectors (uint8 (N, H, W, 3)), run through the golden model.
+    extra: {relative path: bytes} written into the project too (the host/ policy files)."""
     out = Path(out_dir)
     if out.exists() and not force:
         raise PbdcaeError(f"{out}: already exists (use --force to replace it)")
@@ -165,6 +166,10 @@ def write_project(plan: HardwarePlan, out_dir: str, source: str, force: bool = F
         if frames is not None:
             from .vectors import write_vectors
             write_vectors(tmp, plan.bundle, frames)
+        for rel, data in (extra or {}).items():
+            target = tmp / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
             os.replace(out, old / out.name)

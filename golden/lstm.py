@@ -1,0 +1,103 @@
+"""numpy-only LSTM motion generator: the step the Zynq's ARM runs (no torch import).
+
+Reads host/lstm.npz of an exported project (docs/format.md, 'Policy files'):
+
+    norm_mean, norm_std           (D,)   z = (x - mean) / std, x = [features, joints, gripper]
+    w_ih_<l>, w_hh_<l>, b_ih_<l>, b_hh_<l>   layer l = 0, 1: gates in torch's order i, f, g, o
+    fc_w (D, H), fc_b (D,)
+    feature_scale, feature_shift  (F,)   the encoder's host affine
+    policy_json                   a JSON string (sizes, names, input frame, encoder hash)
+
+All arithmetic is float32, as on the board.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+
+class LstmFileError(ValueError):
+    """A policy file that is missing, incomplete or inconsistent; the message names file and field."""
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return (1.0 / (1.0 + np.exp(-x))).astype(np.float32)
+
+
+class LstmRuntime:
+    def __init__(self, arrays: dict, where: str = "lstm.npz"):
+        self.where = where
+        need = ["norm_mean", "norm_std", "fc_w", "fc_b", "feature_scale", "feature_shift", "policy_json"]
+        missing = [k for k in need if k not in arrays]
+        if missing:
+            raise LstmFileError(f"{where}: field '{missing[0]}' missing")
+        self.info = json.loads(str(arrays["policy_json"]))
+        self.layers = int(self.info["layers"])
+        self.hidden = int(self.info["hidden"])
+        self.dim = int(self.info["features"]) + int(self.info["joints"]) + int(self.info["gripper"])
+        f32 = lambda k: np.asarray(arrays[k], dtype=np.float32)      # noqa: E731
+        self.mean, self.std = f32("norm_mean"), f32("norm_std")
+        self.fc_w, self.fc_b = f32("fc_w"), f32("fc_b")
+        self.feature_scale, self.feature_shift = f32("feature_scale"), f32("feature_shift")
+        self.cells = []
+        for l in range(self.layers):
+            keys = [f"w_ih_{l}", f"w_hh_{l}", f"b_ih_{l}", f"b_hh_{l}"]
+            absent = [k for k in keys if k not in arrays]
+            if absent:
+                raise LstmFileError(f"{where}: field '{absent[0]}' missing")
+            self.cells.append(tuple(f32(k) for k in keys))
+        self._check_shapes()
+        self.reset()
+
+    @classmethod
+    def load(cls, path: str) -> "LstmRuntime":
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise LstmFileError(f"{path}: no such file") from None
+        except (OSError, ValueError) as exc:
+            raise LstmFileError(f"{path}: not a readable .npz ({exc})") from None
+        return cls(arrays, path)
+
+    def _check_shapes(self) -> None:
+        d, h, nf = self.dim, self.hidden, int(self.info["features"])
+        checks = [("norm_mean", self.mean, (d,)), ("norm_std", self.std, (d,)), ("fc_w", self.fc_w, (d, h)),
+                  ("fc_b", self.fc_b, (d,)), ("feature_scale", self.feature_scale, (nf,)),
+                  ("feature_shift", self.feature_shift, (nf,))]
+        for l, (w_ih, w_hh, b_ih, b_hh) in enumerate(self.cells):
+            nin = d if l == 0 else h
+            checks += [(f"w_ih_{l}", w_ih, (4 * h, nin)), (f"w_hh_{l}", w_hh, (4 * h, h)),
+                       (f"b_ih_{l}", b_ih, (4 * h,)), (f"b_hh_{l}", b_hh, (4 * h,))]
+        for name, arr, shape in checks:
+            if arr.shape != shape:
+                raise LstmFileError(f"{self.where}: '{name}' has shape {arr.shape}, expected {shape}")
+            if not np.all(np.isfinite(arr)):
+                raise LstmFileError(f"{self.where}: '{name}' has NaN/inf values")
+        if not np.all(self.std > 0):
+            raise LstmFileError(f"{self.where}: norm_std must be positive")
+
+    def reset(self) -> None:
+        """Zero state: call between episodes."""
+        self.h = [np.zeros(self.hidden, np.float32) for _ in range(self.layers)]
+        self.c = [np.zeros(self.hidden, np.float32) for _ in range(self.layers)]
+
+    def step_normalized(self, z: np.ndarray) -> np.ndarray:
+        inp = np.asarray(z, dtype=np.float32)
+        hh = self.hidden
+        for l, (w_ih, w_hh, b_ih, b_hh) in enumerate(self.cells):
+            gates = (w_ih @ inp + b_ih) + (w_hh @ self.h[l] + b_hh)
+            i = _sigmoid(gates[0:hh])
+            f = _sigmoid(gates[hh:2 * hh])
+            g = np.tanh(gates[2 * hh:3 * hh])
+            o = _sigmoid(gates[3 * hh:4 * hh])
+            self.c[l] = (f * self.c[l] + i * g).astype(np.float32)
+            self.h[l] = (o * np.tanh(self.c[l])).astype(np.float32)
+            inp = self.h[l]
+        return (self.fc_w @ inp + self.fc_b).astype(np.float32)
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        """Visuo-motor vector x_t (D,) in physical units -> prediction of x_{t+1} (D,)."""
+        z = (np.asarray(x, np.float32) - self.mean) / self.std
+        return (self.step_normalized(z) * self.std + self.mean).astype(np.float32)

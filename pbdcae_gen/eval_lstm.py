@@ -1,0 +1,78 @@
+"""`pbdcae-gen eval lstm`: the paper's multi-step test (Sec. IV-B).
+
+For each validation episode only x_1 (features, joints, gripper at t=1) is
+given; x_2..x_N are predicted by feeding each prediction back.  The error is
+the root mean square difference (degrees) between predicted and recorded joint
+angles over the 12 joints and all predicted steps of all validation episodes
+(the paper calls its figure a mean square error in degrees; an RMS in degrees
+is the reading that has that unit).  Also: mean absolute error and gripper RMS.
+Writes lstm.json and joints.png (predicted vs recorded, one validation episode).
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from .lstm_checkpoint import load_lstm
+from .runlog import write_json_atomic
+from .show import save_figure_atomic
+from .synth.kinematics import JOINT_NAMES
+from .train_lstm import joint_slice, load_sequences, multi_step_joint_rmse
+
+
+def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, progress: bool = True) -> dict:
+    results, curves = {}, []
+    recorded = None
+    for r in runs:
+        model, norm, payload = load_lstm(r)
+        _, _, split = load_sequences(payload["encoder"]["run"], data, progress)
+        nf = int(payload["dims"]["features"])
+        val = [x for _, x in split["val"]]
+        names = [n for n, _ in split["val"]]
+        rmse, preds = multi_step_joint_rmse(model, norm, val, nf)
+        js = joint_slice(nf)
+        mae = float(np.mean(np.concatenate([np.abs(p[1:, js] - s[1:, js]).ravel() for p, s in zip(preds, val)])))
+        g_rmse = math.sqrt(float(np.mean(np.concatenate([(p[1:, nf + 12] - s[1:, nf + 12]) ** 2
+                                                          for p, s in zip(preds, val)]))))
+        key = payload["encoder"]["variant"]
+        key = key if key not in results else f"{key}:{r}"
+        results[key] = {"run": os.path.abspath(r), "encoder": payload["encoder"]["run"],
+                        "joint_rmse_deg": round(rmse, 4), "joint_mae_deg": round(mae, 4),
+                        "gripper_rmse": round(g_rmse, 4), "episodes": len(val),
+                        "steps": int(sum(len(s) - 1 for s in val)), "epoch": payload["meta"].get("epoch")}
+        k = min(episode, len(val) - 1)
+        curves.append((key, preds[k][:, js]))
+        recorded = (names[k], val[k][:, js])
+    out = {"data": os.path.abspath(data), "split": "val",
+           "metric": "multi-step prediction from t=1, RMS joint error in degrees over 12 joints and all steps",
+           "models": results}
+    os.makedirs(output, exist_ok=True)
+    write_json_atomic(os.path.join(output, "lstm.json"), out, sort_keys=False)
+    _figure(recorded, curves, os.path.join(output, "joints.png"))
+    print(f"multi-step joint prediction on the validation episodes of {data}:")
+    print(f"  {'model':<8} {'RMSE (deg)':>11} {'MAE (deg)':>10} {'gripper RMSE':>13}")
+    for key, r in results.items():
+        print(f"  {key:<8} {r['joint_rmse_deg']:>11.3f} {r['joint_mae_deg']:>10.3f} {r['gripper_rmse']:>13.3f}")
+    print(f"wrote {os.path.join(output, 'lstm.json')} and {os.path.join(output, 'joints.png')}")
+    return out
+
+
+def _figure(recorded, curves, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    name, rec = recorded
+    fig, axes = plt.subplots(3, 4, figsize=(14, 7.5), sharex=True)
+    for k, ax in enumerate(axes.ravel()):
+        ax.plot(rec[:, k], color="k", lw=1.6, label="recorded")
+        for key, pred in curves:
+            ax.plot(pred[:, k], lw=1.0, label=key.upper())
+        ax.set_title(JOINT_NAMES[k], fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"multi-step prediction from t=1, validation episode {name} (degrees)", fontsize=10)
+    fig.tight_layout()
+    save_figure_atomic(fig, path)
+    plt.close(fig)

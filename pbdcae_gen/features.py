@@ -1,0 +1,108 @@
+"""Image features for the LSTM: what the exported encoder computes, then the host affine.
+
+Binary encoders (pb, fb): the torch model in eval mode yields the feature
+layer's integers (the same integers as the FPGA); features = scale * a + shift
+is then computed as the host does it (golden.features, float32 numpy).  At
+extraction time a sample of frames also goes through the golden model, and any
+differing integer stops the extraction.  The fp variant has no hardware path:
+its features are the float encoder's output.
+
+Features are cached next to the dataset, in <data>.features/<key>.npz, where
+the key hashes the encoder's weights and the dataset file's size and mtime.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+
+import numpy as np
+import torch
+
+from .dataset import DemoFile
+from .errors import PbdcaeError
+from .model import PBDCAE, frames_to_tensor, layer_boundaries
+
+
+def model_hash(model: PBDCAE) -> str:
+    h = hashlib.sha256(repr(model.cfg.to_dict()).encode())
+    for k, v in sorted(model.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:20]
+
+
+@torch.no_grad()
+def feature_integers(model: PBDCAE, frames: np.ndarray) -> np.ndarray:
+    name = f"fc{len(model.fcs)}"
+    return layer_boundaries(model, frames)[name]
+
+
+@torch.no_grad()
+def encode_frames(model: PBDCAE, frames: np.ndarray, bundle=None) -> np.ndarray:
+    """uint8 (N, H, W, 3) -> float32 (N, features) as the deployed system computes them."""
+    model.eval()
+    if model.binary_encoder:
+        from golden import features
+        return features(bundle, feature_integers(model, frames))
+    return model.encode(frames_to_tensor(frames)).numpy().astype(np.float32)
+
+
+def check_against_golden(model: PBDCAE, bundle, frames: np.ndarray, where: str) -> None:
+    from golden import run_encoder
+    ints = feature_integers(model, frames)
+    name = f"fc{len(model.fcs)}"
+    for k, frame in enumerate(frames):
+        ref = run_encoder(bundle, frame)[name]
+        if not np.array_equal(ints[k], ref):
+            n = int(np.sum(ints[k] != ref))
+            raise PbdcaeError(f"{where}: frame {k} of the check sample: torch and golden feature integers differ "
+                              f"in {n} of {ref.size} values; refusing to train on features the FPGA would not produce")
+
+
+def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, progress: bool = True,
+            cache: bool = True) -> dict[str, np.ndarray]:
+    """Features of every episode of `data`: {episode name: (T, features) float32}."""
+    from tqdm import tqdm
+    bundle = None
+    if model.binary_encoder:
+        from .export import model_to_bundle
+        bundle = model_to_bundle(model)
+    st = os.stat(data)
+    key = hashlib.sha256(f"{model_hash(model)}:{st.st_size}:{st.st_mtime_ns}".encode()).hexdigest()[:20]
+    cache_path = os.path.join(f"{data}.features", f"{key}.npz")
+    if cache and os.path.isfile(cache_path):
+        with np.load(cache_path) as z:
+            return {k: z[k] for k in z.files}
+    out = {}
+    with DemoFile(data) as demos:
+        if (demos.height, demos.width) != (model.cfg.height, model.cfg.width):
+            raise PbdcaeError(f"{data}: frames are {demos.height}x{demos.width}, the encoder expects "
+                              f"{model.cfg.height}x{model.cfg.width}")
+        if bundle is not None and check_frames > 0:
+            names = demos.names()
+            picks = [(names[i % len(names)], None) for i in range(check_frames)]
+            sample = np.stack([demos.frames(n, (demos.episode(n).length * (i + 1)) // (check_frames + 1))
+                               for i, (n, _) in enumerate(picks)])
+            check_against_golden(model, bundle, sample, f"{data}: feature extraction")
+        total = sum(e.length for e in demos.episodes)
+        bar = tqdm(total=total, desc="features", unit="frame", disable=not progress, leave=False)
+        for e in demos.episodes:
+            feats = []
+            for i in range(0, e.length, batch):
+                frames = demos.frames(e.name, slice(i, min(i + batch, e.length)))
+                feats.append(encode_frames(model, frames, bundle))
+                bar.update(len(frames))
+            out[e.name] = np.concatenate(feats)
+        bar.close()
+    if cache:
+        os.makedirs(os.path.dirname(cache_path), exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".feat-", suffix=".npz", dir=os.path.dirname(cache_path))
+        os.close(fd)
+        try:
+            np.savez(tmp, **out)
+            os.replace(tmp, cache_path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+    return out

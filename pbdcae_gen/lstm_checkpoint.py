@@ -1,0 +1,71 @@
+"""LSTM checkpoints ('pbdcae-lstm', data only, loaded with weights_only=True).
+
+    format, version, dims {features, joints, gripper, hidden, layers},
+    state_dict, normalizer {mean, std}, encoder {run, variant, preset, hash,
+    height, width, affine_scale, affine_shift}, weights {alpha, beta, gamma},
+    meta, [train_state]
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import torch
+
+from .checkpoint import atomic_torch_save, read_payload
+from .errors import PbdcaeError
+from .lstm_model import MotionLSTM, Normalizer
+
+LSTM_FORMAT = "pbdcae-lstm"
+LSTM_VERSION = 1
+
+
+def save_lstm(path: str, model: MotionLSTM, norm: Normalizer, encoder: dict, dims: dict, weights: dict,
+              meta: dict, train_state: dict | None = None) -> None:
+    payload = {"format": LSTM_FORMAT, "version": LSTM_VERSION, "dims": dims,
+               "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+               "normalizer": {"mean": torch.from_numpy(norm.mean), "std": torch.from_numpy(norm.std)},
+               "encoder": encoder, "weights": weights, "meta": meta}
+    if train_state is not None:
+        payload["train_state"] = train_state
+    atomic_torch_save(payload, path)
+
+
+def resolve_lstm_path(path: str) -> str:
+    if os.path.isdir(path):
+        inner = os.path.join(path, "lstm.pt")
+        if not os.path.isfile(inner):
+            raise PbdcaeError(f"{path}: a folder without lstm.pt (expected a `train lstm` run folder)")
+        return inner
+    return path
+
+
+def load_lstm(path: str):
+    """(model in eval mode, normalizer, payload)."""
+    path = resolve_lstm_path(path)
+    payload = read_payload(path, LSTM_FORMAT)
+    if payload.get("version") != LSTM_VERSION:
+        raise PbdcaeError(f"{path}: LSTM checkpoint version {payload.get('version')!r}, expected {LSTM_VERSION}")
+    for field in ("dims", "state_dict", "normalizer", "encoder"):
+        if not isinstance(payload.get(field), dict):
+            raise PbdcaeError(f"{path}: field '{field}' missing or not a dict")
+    d = payload["dims"]
+    try:
+        dim = int(d["features"]) + int(d["joints"]) + int(d["gripper"])
+        model = MotionLSTM(dim, int(d["hidden"]), int(d["layers"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PbdcaeError(f"{path}: field 'dims' incomplete ({exc})") from None
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except RuntimeError as exc:
+        raise PbdcaeError(f"{path}: state_dict does not fit dims {d}: {str(exc).splitlines()[0][:160]}") from None
+    mean = payload["normalizer"].get("mean")
+    std = payload["normalizer"].get("std")
+    if not isinstance(mean, torch.Tensor) or not isinstance(std, torch.Tensor) or mean.shape != (dim,) \
+            or std.shape != (dim,):
+        raise PbdcaeError(f"{path}: normalizer mean/std missing or not of length {dim}")
+    if not (torch.isfinite(mean).all() and torch.isfinite(std).all() and (std > 0).all()):
+        raise PbdcaeError(f"{path}: normalizer has NaN/inf or non-positive std")
+    model.eval()
+    return model, Normalizer(mean.numpy().astype(np.float32), std.numpy().astype(np.float32)), payload
+

@@ -1,0 +1,69 @@
+"""The paper's LSTM training objective (Sec. III-C), L = alpha*Lm + beta*Ls + gamma*Lh.
+
+x: (B, T, D) normalized visuo-motor sequences, mask: (B, T) 1 where a step exists.
+
+Ls, single-step (teacher forcing): y^s_{t+1}, h^s_{t+1} = f(x_t, h^s_t);
+    Ls = mean over steps of |x_{t+1} - y^s_{t+1}|^2 / D.
+Lm, multi-step (closed loop): y^m_1 = x_1, then y^m_{t+1}, h^m_{t+1} = f(y^m_t, h^m_t);
+    Lm = mean over steps of |x_{t+1} - y^m_{t+1}|^2 / D.
+Lh, internal state: the two recursions start from the same zero state;
+    Lh = mean over steps of |h^s_{t+1} - h^m_{t+1}|^2 / S, where h is the hidden
+    state of every LSTM layer side by side (S = layers x 100 values).
+Each mean runs over the valid steps t+1 of all sequences in the batch.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .lstm_model import MotionLSTM, state_vector
+
+PAPER_WEIGHTS = (0.1, 1.0, 0.1)       # alpha, beta, gamma
+
+
+@dataclass
+class Losses:
+    total: torch.Tensor
+    multi: torch.Tensor
+    single: torch.Tensor
+    state: torch.Tensor
+
+
+def _masked_mean(sq: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """sq: (B, T) per-step mean squared values; mask (B, T)."""
+    return (sq * mask).sum() / mask.sum().clamp(min=1)
+
+
+def paper_losses(model: MotionLSTM, x: torch.Tensor, mask: torch.Tensor,
+                 weights: tuple = PAPER_WEIGHTS) -> Losses:
+    b, t, _ = x.shape
+    # single-step: one fused pass; y_s[:, k] is the prediction of x[:, k + 1]
+    y_s, h_s = model.sequence(x[:, :-1])
+    # multi-step: step by step, feeding predictions back
+    m_state = model.zero_state(b, x.device)
+    y_m, ys_m, hs_m = x[:, 0], [], []
+    for _ in range(t - 1):
+        y_m, m_state = model.step(y_m, m_state)
+        ys_m.append(y_m)
+        hs_m.append(state_vector(m_state))
+    y_m = torch.stack(ys_m, 1)
+    h_m = torch.stack(hs_m, 1)
+    target = x[:, 1:]
+    m = mask[:, 1:].to(x.dtype)
+    ls = _masked_mean(((target - y_s) ** 2).mean(2), m)
+    lm = _masked_mean(((target - y_m) ** 2).mean(2), m)
+    lh = _masked_mean(((h_s - h_m) ** 2).mean(2), m)
+    a, bb, g = weights
+    return Losses(a * lm + bb * ls + g * lh, lm, ls, lh)
+
+
+@torch.no_grad()
+def multi_step_prediction(model: MotionLSTM, x0: torch.Tensor, steps: int) -> torch.Tensor:
+    """Given only x_1 (B, D): the closed-loop predictions x_1, y_2 .. y_steps, (B, steps, D)."""
+    state = model.zero_state(x0.shape[0], x0.device)
+    out, y = [x0], x0
+    for _ in range(steps - 1):
+        y, state = model.step(y, state)
+        out.append(y)
+    return torch.stack(out, 1)

@@ -1,0 +1,75 @@
+"""The motion generator of the paper (Sec. III-B, Table I): two LSTM layers of
+100 units and an FC layer back to the visuo-motor vector.
+
+x_t = [image features (64), joint angles (12, degrees), gripper (1)], normalized
+per dimension: z = (x - mean) / std with mean and std over the training split
+(std floored at STD_FLOOR so that constant dimensions stay finite).  The model
+works in normalized units and predicts z_{t+1} from z_t and its state; the
+normalization is saved with the model and applied by every runtime.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+STD_FLOOR = 1e-2
+
+
+@dataclass
+class Normalizer:
+    mean: np.ndarray       # (D,) float32
+    std: np.ndarray        # (D,) float32
+
+    @classmethod
+    def fit(cls, sequences: list[np.ndarray]) -> "Normalizer":
+        allx = np.concatenate(sequences).astype(np.float64)
+        return cls(allx.mean(0).astype(np.float32), np.maximum(allx.std(0), STD_FLOOR).astype(np.float32))
+
+    def encode(self, x):
+        return (x - self.mean) / self.std
+
+    def decode(self, z):
+        return z * self.std + self.mean
+
+
+class MotionLSTM(nn.Module):
+    """Layers are single-layer nn.LSTM modules stacked by hand, so that the same
+    weights serve both the fused whole-sequence pass (teacher forcing) and the
+    step-by-step recursion (closed loop), and every layer's hidden states are
+    visible to the internal-state loss."""
+
+    def __init__(self, dim: int = 77, hidden: int = 100, layers: int = 2):
+        super().__init__()
+        self.dim, self.hidden, self.layers = dim, hidden, layers
+        self.lstms = nn.ModuleList(nn.LSTM(dim if i == 0 else hidden, hidden, batch_first=True)
+                                   for i in range(layers))
+        self.fc = nn.Linear(hidden, dim)
+
+    def zero_state(self, batch: int, device=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        z = torch.zeros(1, batch, self.hidden, device=device)
+        return [(z, z) for _ in range(self.layers)]
+
+    def step(self, x: torch.Tensor, state):
+        """One time step: (B, dim), state -> prediction (B, dim), new state [(h, c) per layer, each (1, B, H)]."""
+        new, inp = [], x[:, None]
+        for lstm, hc in zip(self.lstms, state):
+            inp, hc = lstm(inp, hc)
+            new.append(hc)
+        return self.fc(inp[:, 0]), new
+
+    def sequence(self, x: torch.Tensor):
+        """Teacher-forced pass over (B, T, dim) from the zero state: predictions (B, T, dim)
+        and the hidden states of every layer side by side (B, T, layers * H)."""
+        hidden, inp = [], x
+        for lstm in self.lstms:
+            inp, _ = lstm(inp)
+            hidden.append(inp)
+        return self.fc(inp), torch.cat(hidden, dim=2)
+
+
+def state_vector(state) -> torch.Tensor:
+    """The hidden states h of every layer side by side: (B, layers * hidden)."""
+    return torch.cat([h[0] for h, _ in state], dim=1)

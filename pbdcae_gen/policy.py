@@ -1,0 +1,224 @@
+"""The policy runtime: camera frame -> 12 joint angles + gripper command, one step at a time.
+
+    policy = Policy.from_run("runs/pb-lstm", backend="golden")
+    policy.reset()                                    # between episodes
+    joints, gripper = policy.step(frame, joints_now, gripper_now)
+
+frame: uint8 (H, W, 3) of any size, RGB (color="bgr" for BGR cameras, e.g. OpenCV);
+it is centre-cropped and resized to the encoder's input (preprocess.py).
+Encoder backends: 'torch' (the float reference: torch model in eval mode),
+'golden' (numpy bit-exact model), 'csim' (the generated HLS C++ compiled with
+g++), 'board' (the ZCU102 driver: a slot that a later issue fills).  Binary
+encoders give integers, turned into features by the host affine; the fp
+variant only runs on 'torch'.  The LSTM step is the numpy runtime
+(golden/lstm.py) that the board's ARM runs, on the arrays `export` writes.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from golden.lstm import LstmRuntime
+
+from .errors import PbdcaeError
+from .preprocess import to_model_input
+from .synth.kinematics import GRIPPER_NAME, JOINT_NAMES
+
+BACKENDS = ("torch", "golden", "csim", "board")
+
+
+def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
+    """The host files' arrays (golden/lstm.py documents them), from a trained LSTM."""
+    sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in lstm_model.state_dict().items()}
+    arrays = {"norm_mean": norm.mean.astype(np.float32), "norm_std": norm.std.astype(np.float32),
+              "fc_w": sd["fc.weight"], "fc_b": sd["fc.bias"],
+              "feature_scale": np.asarray(encoder["affine_scale"], np.float32),
+              "feature_shift": np.asarray(encoder["affine_shift"], np.float32)}
+    for l in range(int(dims["layers"])):
+        arrays[f"w_ih_{l}"] = sd[f"lstms.{l}.weight_ih_l0"]
+        arrays[f"w_hh_{l}"] = sd[f"lstms.{l}.weight_hh_l0"]
+        arrays[f"b_ih_{l}"] = sd[f"lstms.{l}.bias_ih_l0"]
+        arrays[f"b_hh_{l}"] = sd[f"lstms.{l}.bias_hh_l0"]
+    info = {**{k: int(v) for k, v in dims.items()}, "joint_names": list(JOINT_NAMES), "gripper_name": GRIPPER_NAME,
+            "joint_unit": "degree", "gripper_range": "0 open .. 1 closed",
+            "input": {"height": int(encoder["height"]), "width": int(encoder["width"]), "channels": "RGB uint8"},
+            "encoder_hash": encoder["hash"], "encoder_variant": encoder["variant"],
+            "normalization": "z = (x - norm_mean) / norm_std, x = [features, joints (deg), gripper]"}
+    arrays["policy_json"] = np.array(json.dumps(info))
+    return arrays
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    import io
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+class Policy:
+    def __init__(self, lstm: LstmRuntime, encoder_fn, in_hw: tuple[int, int], color: str = "rgb",
+                 backend: str = "golden"):
+        if color not in ("rgb", "bgr"):
+            raise PbdcaeError(f"color {color!r}: expected rgb or bgr")
+        self.lstm, self.encode, (self.height, self.width) = lstm, encoder_fn, in_hw
+        self.color, self.backend = color, backend
+        self.nf = int(lstm.info["features"])
+        self.timing = {"preprocess": 0.0, "encoder": 0.0, "lstm": 0.0, "steps": 0}
+
+    # ---------------------------------------------------------------- build
+    @classmethod
+    def from_run(cls, run: str, backend: str = "golden", color: str = "rgb", project: str | None = None) -> "Policy":
+        """From a `train lstm` run folder (lstm.pt; the encoder it was trained on is
+        loaded from the run recorded in it)."""
+        from .checkpoint import load_checkpoint
+        from .features import model_hash
+        from .lstm_checkpoint import load_lstm
+        if backend not in BACKENDS:
+            raise PbdcaeError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+        model, norm, payload = load_lstm(run)
+        enc_rec = payload["encoder"]
+        enc_path = enc_rec.get("run", "")
+        if not os.path.exists(enc_path):
+            raise PbdcaeError(f"{run}: its encoder {enc_path!r} is missing (moved? the LSTM records its path)")
+        encoder, _ = load_checkpoint(enc_path)
+        check_pair(run, payload, encoder, model_hash(encoder))
+        lstm = LstmRuntime(policy_arrays(model, norm, enc_rec, payload["dims"]), f"{run}: lstm")
+        fn = make_encoder(backend, encoder, project)
+        return cls(lstm, fn, (encoder.cfg.height, encoder.cfg.width), color, backend)
+
+    @classmethod
+    def from_project(cls, project: str, backend: str = "csim", color: str = "rgb") -> "Policy":
+        """From an exported folder: host/lstm.npz and the HLS project (golden via its bundle, csim via g++)."""
+        from golden import read_bundle
+        host = os.path.join(project, "host", "lstm.npz")
+        if not os.path.isfile(host):
+            raise PbdcaeError(f"{project}: host/lstm.npz missing (export an LSTM run to get a policy folder)")
+        lstm = LstmRuntime.load(host)
+        bundle_path = os.path.join(project, "bundle.pbb")
+        if not os.path.isfile(bundle_path):
+            raise PbdcaeError(f"{project}: bundle.pbb missing (not a complete exported project)")
+        bundle = read_bundle(bundle_path)
+        if not np.array_equal(bundle.affine_scale.astype(np.float32), lstm.feature_scale) or \
+                not np.array_equal(bundle.affine_shift.astype(np.float32), lstm.feature_shift):
+            raise PbdcaeError(f"{project}: host/lstm.npz feature_scale/feature_shift differ from the encoder "
+                              f"bundle's host affine (encoder and LSTM from different trainings)")
+        if bundle.feature_size != int(lstm.info["features"]):
+            raise PbdcaeError(f"{project}: encoder gives {bundle.feature_size} features, the LSTM expects "
+                              f"{lstm.info['features']}")
+        if backend == "golden":
+            fn = _golden_encoder(bundle)
+        elif backend == "csim":
+            fn = _csim_encoder(bundle, project)
+        elif backend == "board":
+            fn = _board_encoder()
+        else:
+            raise PbdcaeError(f"--backend {backend!r}: a policy folder runs golden, csim or board "
+                              f"(torch needs the training run)")
+        h, w, _ = bundle.input_shape
+        return cls(lstm, fn, (h, w), color, backend)
+
+    # ---------------------------------------------------------------- run
+    def reset(self) -> None:
+        self.lstm.reset()
+
+    def step(self, frame, joints, gripper) -> tuple[np.ndarray, float]:
+        t0 = time.perf_counter()
+        arr = np.asarray(frame)
+        if arr.dtype != np.uint8:
+            raise PbdcaeError(f"policy: frame dtype {arr.dtype}, expected uint8")
+        if arr.ndim != 3 or arr.shape[2] != 3:
+            raise PbdcaeError(f"policy: frame shape {arr.shape}, expected (H, W, 3) {self.color.upper()}")
+        if self.color == "bgr":
+            arr = arr[..., ::-1]
+        j = np.asarray(joints, dtype=np.float32).reshape(-1)
+        if j.shape != (len(JOINT_NAMES),):
+            raise PbdcaeError(f"policy: {j.size} joint readings, expected {len(JOINT_NAMES)}")
+        if not np.all(np.isfinite(j)) or not np.isfinite(gripper):
+            bad = [JOINT_NAMES[k] for k in np.nonzero(~np.isfinite(j))[0]] or [GRIPPER_NAME]
+            raise PbdcaeError(f"policy: NaN/inf reading for {', '.join(bad)}")
+        x_in = to_model_input(arr, self.height, self.width, "policy frame")
+        t1 = time.perf_counter()
+        feats = self.encode(x_in)
+        t2 = time.perf_counter()
+        x = np.concatenate([feats.astype(np.float32), j, np.float32([gripper])])
+        y = self.lstm.step(x)
+        t3 = time.perf_counter()
+        self.timing["preprocess"] += t1 - t0
+        self.timing["encoder"] += t2 - t1
+        self.timing["lstm"] += t3 - t2
+        self.timing["steps"] += 1
+        return y[self.nf:self.nf + 12].copy(), float(y[self.nf + 12])
+
+
+def check_pair(run: str, payload: dict, encoder, encoder_hash: str) -> None:
+    rec = payload["encoder"]
+    if int(payload["dims"]["features"]) != encoder.cfg.feature_size:
+        raise PbdcaeError(f"{run}: the LSTM expects {payload['dims']['features']} features, the encoder "
+                          f"gives {encoder.cfg.feature_size}")
+    scale, shift = encoder.fcs[-1].host_affine()
+    if not (np.array_equal(np.asarray(rec["affine_scale"]), scale.numpy())
+            and np.array_equal(np.asarray(rec["affine_shift"]), shift.numpy())):
+        raise PbdcaeError(f"{run}: the encoder's host affine (feature normalization) differs from the one the "
+                          f"LSTM was trained with (encoder retrained after the LSTM?)")
+    if rec.get("hash") != encoder_hash:
+        raise PbdcaeError(f"{run}: encoder weights changed since the LSTM was trained "
+                          f"(hash {rec.get('hash')} recorded, {encoder_hash} found)")
+
+
+# ------------------------------------------------------------ encoder backends
+def make_encoder(backend: str, encoder, project: str | None):
+    if backend == "torch":
+        from .features import encode_frames
+        bundle = None
+        if encoder.binary_encoder:
+            from .export import model_to_bundle
+            bundle = model_to_bundle(encoder)
+        return lambda frame: encode_frames(encoder, frame[None], bundle)[0]
+    if not encoder.binary_encoder:
+        raise PbdcaeError(f"--backend {backend}: the {encoder.cfg.variant!r} encoder is float, it has no "
+                          f"hardware path; use --backend torch")
+    from .export import model_to_bundle
+    bundle = model_to_bundle(encoder)
+    if backend == "golden":
+        return _golden_encoder(bundle)
+    if backend == "csim":
+        if project is None:
+            project = _cached_project(bundle)
+        return _csim_encoder(bundle, project)
+    return _board_encoder()
+
+
+def _golden_encoder(bundle):
+    from golden import features, run_encoder
+    name = bundle.layers[-1].name
+    return lambda frame: features(bundle, run_encoder(bundle, frame)[name])
+
+
+def _csim_encoder(bundle, project):
+    from golden import features
+    from .csim import CSim
+    sim = CSim(project)
+    return lambda frame: features(bundle, sim.run_top(frame))
+
+
+def _board_encoder():
+    raise PbdcaeError("--backend board: the ZCU102 driver is not part of this release yet; "
+                      "use golden or csim (bit-identical to the fabric)")
+
+
+def _cached_project(bundle) -> str:
+    """An HLS project for this encoder in the C-sim cache (generated once per bundle)."""
+    import hashlib
+    from .csim import cache_dir
+    from .hls_project import write_project
+    from .hw_plan import make_plan
+    key = hashlib.sha256(b"".join(l.weights.tobytes() if l.weights is not None else b"" for l in bundle.layers)
+                         + b"".join(l.thresholds.tobytes() for l in bundle.layers if l.thresholds is not None)
+                         ).hexdigest()[:16]
+    out = cache_dir() / "policy-projects" / key
+    if not (out / "project.json").is_file():
+        write_project(make_plan(bundle), str(out), "policy csim backend", force=True)
+    return str(out)

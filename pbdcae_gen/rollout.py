@@ -1,0 +1,87 @@
+"""Closed loop in the synthetic demonstrator: `pbdcae-gen rollout` and `pbdcae-gen run`.
+
+rollout: for each episode a new scene (seeds (seed, i, 0x0110), never used by
+`data synth`), the robot at its home pose; every step the policy sees the
+rendered frame and the current joints and gripper, and its output is the next
+command the demonstrator executes.  Success is the towel's own criterion
+(synth/towel.py): folded, released, and the folded corner within 12 % of the
+towel diagonal from the diagonally opposite corner, at the end of the episode.
+
+run: replays a recorded episode through the policy, one step at a time, with
+the recorded frames and joints as input (open loop), and reports the
+single-step joint error of the policy's predictions.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from .dataset import DemoFile
+from .errors import PbdcaeError
+from .runlog import write_json_atomic
+from .synth.scene import Demonstrator
+
+
+def rollout_seed(seed: int, i: int) -> int:
+    return int(np.random.SeedSequence([seed, i, 0x0110]).generate_state(1)[0])
+
+
+def rollout(policy, episodes: int, seed: int, steps: int, height: int = 142, width: int = 142,
+            output: str | None = None, progress: bool = True, sheets: int = 2) -> dict:
+    from tqdm import tqdm
+    if episodes < 1 or steps < 2:
+        raise PbdcaeError("--episodes must be >= 1 and --steps >= 2")
+    results = []
+    for i in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress):
+        demo = Demonstrator(height, width, rollout_seed(seed, i))
+        frame = demo.reset()
+        policy.reset()
+        kept = [frame]
+        for _ in range(steps):
+            joints, grip = policy.step(frame, demo.joints, demo.gripper)
+            frame = demo.step(joints, float(np.clip(grip, 0.0, 1.0)))
+            kept.append(frame)
+        s = demo.towel.state()
+        results.append({"episode": i, "seed": demo.seed, "success": bool(s["success"]),
+                        "fold_error_m": None if math.isinf(s["fold_error_m"]) else round(s["fold_error_m"], 4),
+                        "folded": s["phi_deg"] >= 179.9, "grasped_at_end": s["grasped"]})
+        if output and i < sheets:
+            _sheet(np.stack(kept), os.path.join(output, f"rollout_{i:02d}.png"), results[-1])
+    rate = sum(r["success"] for r in results) / len(results)
+    summary = {"episodes": episodes, "steps": steps, "seed": seed, "backend": policy.backend,
+               "success_rate": rate, "successes": sum(r["success"] for r in results),
+               "criterion": "towel folded and released, folded corner within 0.12 x diagonal of the opposite corner",
+               "results": results}
+    if output:
+        write_json_atomic(os.path.join(output, "rollouts.json"), summary, sort_keys=False)
+    return summary
+
+
+def _sheet(frames, path, result):
+    from PIL import Image
+    idx = np.linspace(0, len(frames) - 1, 12).round().astype(int)
+    rows = [np.concatenate(list(frames[idx[r * 6:(r + 1) * 6]]), axis=1) for r in range(2)]
+    img = Image.fromarray(np.concatenate(rows, axis=0))
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    img.save(path)
+
+
+def replay(policy, data: str, episode) -> dict:
+    """Open-loop replay of one recorded episode: single-step joint prediction error (degrees)."""
+    with DemoFile(data) as demos:
+        ep = demos.episode(int(episode) if str(episode).isdigit() else episode)
+        frames = demos.frames(ep.name)
+        joints, grip = demos.joints[ep.name], demos.gripper[ep.name]
+    policy.reset()
+    preds = []
+    for t in range(ep.length - 1):
+        j, g = policy.step(frames[t], joints[t], float(grip[t, 0]))
+        preds.append(np.concatenate([j, [g]]))
+    preds = np.array(preds)
+    err = preds[:, :12] - joints[1:]
+    return {"episode": ep.name, "steps": ep.length - 1, "joint_rmse_deg": float(np.sqrt(np.mean(err ** 2))),
+            "gripper_rmse": float(np.sqrt(np.mean((preds[:, 12] - grip[1:, 0]) ** 2))),
+            "timing_ms": {k: 1e3 * v / max(policy.timing["steps"], 1) for k, v in policy.timing.items()
+                          if k != "steps"}}

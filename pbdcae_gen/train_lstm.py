@@ -1,0 +1,211 @@
+"""`pbdcae-gen train lstm`: the motion generator on the features the exported encoder produces.
+
+Data: per episode the visuo-motor sequence x_t = [features_t, joints_t, gripper_t]
+(features from features.extract: torch integers checked against golden, host
+affine), normalized (lstm_model.Normalizer, fit on the training split).
+Batches are whole episodes, padded at the end and masked.  Loss: the paper's
+alpha*Lm + beta*Ls + gamma*Lh (lstm_losses).  Adam, gradient norm clipped.
+Same hygiene as the DCAE: fixed seeds, episode order a function of (seed,
+epoch), one atomic checkpoint per epoch with the optimizer, exact --resume,
+log.csv, TensorBoard, tqdm.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from .checkpoint import load_checkpoint, resolve_model_path
+from .dataset import DemoFile
+from .distributed import pick_device
+from .errors import PbdcaeError
+from .features import extract, model_hash
+from .lstm_checkpoint import load_lstm, save_lstm
+from .lstm_losses import paper_losses
+from .lstm_model import MotionLSTM, Normalizer
+from .runlog import EpochLog, check_resume_settings, write_json_atomic
+
+LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "val_joint_rmse_deg",
+              "epoch_s", "wall_s"]
+RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "alpha", "beta", "gamma", "seed", "hidden", "layers", "clip")
+
+
+@dataclass
+class LstmSettings:
+    encoder: str
+    data: str
+    output: str
+    epochs: int = 300
+    batch_size: int = 16
+    lr: float = 1e-3
+    alpha: float = 0.1
+    beta: float = 1.0
+    gamma: float = 0.1
+    seed: int = 0
+    hidden: int = 100
+    layers: int = 2
+    clip: float = 1.0
+    val_every: int = 10
+    device: str = "auto"
+    threads: int = 0
+    resume: bool = False
+    force: bool = False
+    progress: bool = True
+
+
+def visuomotor_sequences(features: dict, demos: DemoFile, names: list[str]) -> list[np.ndarray]:
+    seqs = []
+    for n in names:
+        f, j, g = features[n], demos.joints[n], demos.gripper[n]
+        if len(f) != len(j):
+            raise PbdcaeError(f"{demos.path}: episode {n}: {len(f)} feature rows for {len(j)} steps (stale cache?)")
+        seqs.append(np.concatenate([f, j, g], axis=1).astype(np.float32))
+    return seqs
+
+
+def pad_batch(seqs: list[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
+    t = max(len(s) for s in seqs)
+    x = np.zeros((len(seqs), t, seqs[0].shape[1]), np.float32)
+    mask = np.zeros((len(seqs), t), np.float32)
+    for i, s in enumerate(seqs):
+        x[i, :len(s)] = s
+        x[i, len(s):] = s[-1]
+        mask[i, :len(s)] = 1
+    return torch.from_numpy(x), torch.from_numpy(mask)
+
+
+def encoder_record(run: str, model, meta: dict) -> dict:
+    scale, shift = model.fcs[-1].host_affine()
+    return {"run": os.path.abspath(run), "variant": model.cfg.variant, "preset": meta.get("preset", ""),
+            "hash": model_hash(model), "height": model.cfg.height, "width": model.cfg.width,
+            "features": model.cfg.feature_size, "affine_scale": scale.clone(), "affine_shift": shift.clone()}
+
+
+def load_sequences(encoder_run: str, data: str, progress: bool = True):
+    """(encoder model, meta, {split: [(name, normalized-free sequence)]}, demos joints)."""
+    model, meta = load_checkpoint(encoder_run)
+    feats = extract(model, data, progress=progress)
+    with DemoFile(data) as demos:
+        split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
+                 for s in ("train", "val")}
+    if not split["train"]:
+        raise PbdcaeError(f"{data}: no training episodes")
+    return model, meta, split
+
+
+def joint_slice(n_features: int) -> slice:
+    return slice(n_features, n_features + 12)
+
+
+@torch.no_grad()
+def multi_step_joint_rmse(model: MotionLSTM, norm: Normalizer, seqs: list[np.ndarray], n_features: int,
+                          device=None) -> tuple[float, list[np.ndarray]]:
+    """The paper's test: only x_1 given, x_2..x_N predicted by feeding predictions back.
+    Returns the RMSE (degrees) over the 12 joints and all predicted steps, and the
+    denormalized predictions per sequence."""
+    from .lstm_losses import multi_step_prediction
+    device = device or torch.device("cpu")
+    preds, sq, count = [], 0.0, 0
+    js = joint_slice(n_features)
+    for s in seqs:
+        z0 = torch.from_numpy(norm.encode(s[:1])).to(device)
+        p = norm.decode(multi_step_prediction(model, z0, len(s))[0].cpu().numpy())
+        preds.append(p)
+        err = p[1:, js].astype(np.float64) - s[1:, js]
+        sq += float(np.sum(err ** 2))
+        count += err.size
+    return math.sqrt(sq / max(count, 1)), preds
+
+
+def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
+    if s.threads:
+        torch.set_num_threads(s.threads)
+    if s.epochs < 1 or s.batch_size < 1 or s.lr <= 0:
+        raise PbdcaeError("--epochs and --batch-size must be >= 1 and --lr > 0")
+    device = pick_device(s.device)
+    s.encoder = os.path.abspath(resolve_model_path(s.encoder))
+    ckpt = os.path.join(s.output, "lstm.pt")
+    settings = asdict(s)
+    if s.resume:
+        check_resume_settings(s.output, settings, RESUME_MUST_MATCH)
+    elif os.path.exists(ckpt) and not s.force:
+        raise PbdcaeError(f"{ckpt}: already exists (use --resume to continue the run or --force to restart)")
+    enc, enc_meta, split = load_sequences(s.encoder, s.data, s.progress)
+    nf = enc.cfg.feature_size
+    train_seqs = [x for _, x in split["train"]]
+    val_seqs = [x for _, x in split["val"]] or train_seqs[:1]
+    norm = Normalizer.fit(train_seqs)
+    dims = {"features": nf, "joints": 12, "gripper": 1, "hidden": s.hidden, "layers": s.layers}
+    encoder = encoder_record(s.encoder, enc, enc_meta)
+    torch.manual_seed(s.seed)
+    model = MotionLSTM(nf + 13, s.hidden, s.layers).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=s.lr)
+    state = {"epoch": 0, "global_step": 0, "wall_s": 0.0}
+    if s.resume:
+        old, old_norm, payload = load_lstm(ckpt)
+        if "train_state" not in payload:
+            raise PbdcaeError(f"{ckpt}: no 'train_state', cannot resume")
+        if payload["encoder"]["hash"] != encoder["hash"]:
+            raise PbdcaeError(f"{ckpt}: trained on another encoder (hash {payload['encoder']['hash']}, "
+                              f"{s.encoder} has {encoder['hash']})")
+        model.load_state_dict(old.state_dict())
+        norm = old_norm
+        opt.load_state_dict(payload["train_state"]["optimizer"])
+        state.update({k: payload["train_state"][k] for k in state})
+    else:
+        os.makedirs(s.output, exist_ok=True)
+        write_json_atomic(os.path.join(s.output, "run.json"), settings)
+    log = EpochLog(s.output, LOG_FIELDS, state["global_step"] if s.resume else None)
+    z_train = [norm.encode(x) for x in train_seqs]
+    weights = {"alpha": s.alpha, "beta": s.beta, "gamma": s.gamma}
+    t0, wall0, steps_this_call, row = time.time(), state["wall_s"], 0, {}
+    from tqdm import tqdm
+    bar = tqdm(total=s.epochs, initial=state["epoch"], desc="lstm", unit="epoch", disable=not s.progress)
+    while state["epoch"] < s.epochs:
+        epoch = state["epoch"]
+        te = time.time()
+        order = np.random.default_rng([s.seed, epoch, 0x157]).permutation(len(z_train))
+        sums = np.zeros(4)
+        nb = 0
+        model.train()
+        for i in range(0, len(order), s.batch_size):
+            x, mask = pad_batch([z_train[k] for k in order[i:i + s.batch_size]])
+            losses = paper_losses(model, x.to(device), mask.to(device), (s.alpha, s.beta, s.gamma))
+            opt.zero_grad(set_to_none=True)
+            losses.total.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), s.clip)
+            opt.step()
+            vals = [losses.total.item(), losses.multi.item(), losses.single.item(), losses.state.item()]
+            if not all(math.isfinite(v) for v in vals):
+                raise PbdcaeError(f"LSTM training diverged at step {state['global_step']}: losses {vals}")
+            sums += vals
+            nb += 1
+            state["global_step"] += 1
+            steps_this_call += 1
+            if stop_after_steps and steps_this_call >= stop_after_steps:
+                return {"stopped_at_step": state["global_step"]}
+        state["epoch"] = epoch + 1
+        state["wall_s"] = wall0 + time.time() - t0
+        val = float("nan")
+        if state["epoch"] % s.val_every == 0 or state["epoch"] == s.epochs:
+            model.eval()
+            val, _ = multi_step_joint_rmse(model, norm, val_seqs, nf, device)
+        m = sums / max(nb, 1)
+        row = {"epoch": state["epoch"], "global_step": state["global_step"], "loss": round(m[0], 6),
+               "loss_multi": round(m[1], 6), "loss_single": round(m[2], 6), "loss_state": round(m[3], 6),
+               "val_joint_rmse_deg": "" if math.isnan(val) else round(val, 4),
+               "epoch_s": round(time.time() - te, 3), "wall_s": round(state["wall_s"], 1)}
+        log.row(row)
+        bar.update(1)
+        bar.set_postfix(loss=f"{m[0]:.4f}", val_deg="-" if math.isnan(val) else f"{val:.2f}")
+        save_lstm(ckpt, model, norm, encoder, dims, weights,
+                  {"epoch": state["epoch"], "data": os.path.abspath(s.data), "origin": "pbdcae-gen train lstm",
+                   "val_joint_rmse_deg": None if math.isnan(val) else val},
+                  {"optimizer": opt.state_dict(), **state})
+    bar.close()
+    log.close()
+    return row

@@ -1,0 +1,222 @@
+"""LSTM motion generator: numpy runtime vs torch, the paper's losses by hand, feature
+extraction checks, policy runtime and its bad input, the tiny path end to end."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from golden.lstm import LstmFileError, LstmRuntime
+from pbdcae_gen import features as features_mod
+from pbdcae_gen.cli import main
+from pbdcae_gen.errors import PbdcaeError
+from pbdcae_gen.lstm_losses import paper_losses
+from pbdcae_gen.lstm_model import MotionLSTM, Normalizer
+from pbdcae_gen.policy import Policy, policy_arrays
+from pbdcae_gen.synthesize import synthesize
+from pbdcae_gen.train_dcae import TrainSettings, train
+from pbdcae_gen.train_lstm import LstmSettings, train_lstm
+
+
+def _runtime_for(model, norm, nf):
+    enc = {"affine_scale": np.ones(nf, np.float32), "affine_shift": np.zeros(nf, np.float32), "height": 23,
+           "width": 21, "hash": "x", "variant": "pb"}
+    dims = {"features": nf, "joints": 12, "gripper": 1, "hidden": model.hidden, "layers": model.layers}
+    return LstmRuntime(policy_arrays(model, norm, enc, dims))
+
+
+def test_numpy_lstm_matches_torch_on_random_weights():
+    torch.manual_seed(0)
+    nf = 9
+    model = MotionLSTM(nf + 13, 100, 2)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.uniform_(-0.3, 0.3)
+    rng = np.random.default_rng(0)
+    norm = Normalizer(rng.normal(size=nf + 13).astype(np.float32), rng.uniform(0.5, 2, nf + 13).astype(np.float32))
+    rt = _runtime_for(model, norm, nf)
+    xs = rng.normal(size=(60, nf + 13)).astype(np.float32) * 3
+    state = model.zero_state(1)
+    worst = 0.0
+    for x in xs:
+        with torch.no_grad():
+            z, state = model.step(torch.from_numpy(norm.encode(x))[None], state)
+        expect = norm.decode(z[0].numpy())
+        worst = max(worst, float(np.max(np.abs(rt.step(x) - expect) / np.maximum(1, np.abs(expect)))))
+    assert worst < 1e-5
+    rt.reset()
+    assert np.allclose(rt.step(xs[0]), norm.decode(model.step(torch.from_numpy(norm.encode(xs[0]))[None],
+                                                              model.zero_state(1))[0][0].detach().numpy()), atol=1e-5)
+
+
+def _sig(v):
+    return 1 / (1 + math.exp(-v))
+
+
+def test_paper_losses_against_a_hand_computed_case():
+    """One input, one unit, one layer, three steps, computed with scalar formulas."""
+    model = MotionLSTM(1, 1, 1)
+    wi, wh, bi, bh = [0.5, -0.3, 0.8, 0.2], [0.1, 0.4, -0.6, 0.3], [0.05, 0.1, -0.1, 0.0], [0.0, 0.2, 0.1, -0.05]
+    fw, fb = 1.5, -0.2
+    with torch.no_grad():
+        model.lstms[0].weight_ih_l0.copy_(torch.tensor(wi)[:, None])
+        model.lstms[0].weight_hh_l0.copy_(torch.tensor(wh)[:, None])
+        model.lstms[0].bias_ih_l0.copy_(torch.tensor(bi))
+        model.lstms[0].bias_hh_l0.copy_(torch.tensor(bh))
+        model.fc.weight.fill_(fw)
+        model.fc.bias.fill_(fb)
+
+    def cell(x, h, c):
+        g = [wi[k] * x + bi[k] + wh[k] * h + bh[k] for k in range(4)]
+        i, f, gg, o = _sig(g[0]), _sig(g[1]), math.tanh(g[2]), _sig(g[3])
+        c = f * c + i * gg
+        h = o * math.tanh(c)
+        return fw * h + fb, h, c
+
+    xs = [0.7, -0.4, 1.1]
+    hs, cs, single = 0.0, 0.0, []
+    hm, cm, ym, multi, state = 0.0, 0.0, xs[0], [], []
+    for k in range(2):
+        ys, hs, cs = cell(xs[k], hs, cs)
+        ym, hm, cm = cell(ym, hm, cm)
+        single.append((xs[k + 1] - ys) ** 2)
+        multi.append((xs[k + 1] - ym) ** 2)
+        state.append((hs - hm) ** 2)
+    ls, lm, lh = sum(single) / 2, sum(multi) / 2, sum(state) / 2
+    x = torch.tensor(xs)[None, :, None]
+    got = paper_losses(model, x, torch.ones(1, 3), (0.1, 1.0, 0.1))
+    assert got.single.item() == pytest.approx(ls, rel=1e-5)
+    assert got.multi.item() == pytest.approx(lm, rel=1e-5)
+    assert got.state.item() == pytest.approx(lh, rel=1e-5)
+    assert got.total.item() == pytest.approx(0.1 * lm + 1.0 * ls + 0.1 * lh, rel=1e-5)
+    assert lh > 0 and lm != ls                     # the case exercises all three terms
+    # masking: a padded fourth step changes nothing
+    xp = torch.tensor([*xs, 5.0])[None, :, None]
+    pad = paper_losses(model, xp, torch.tensor([[1.0, 1, 1, 0]]), (0.1, 1.0, 0.1))
+    assert pad.total.item() == pytest.approx(got.total.item(), rel=1e-6)
+
+
+# ------------------------------------------------------------ trained tiny runs
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("lstm")
+    data = root / "demos.h5"
+    synthesize(str(data), 6, seed=4, height=23, width=21, length=60, progress=False)
+    for v in ("pb", "fp"):
+        train(TrainSettings(data=str(data), output=str(root / v), variant=v, preset="tiny", epochs=1,
+                            batch_size=16, device="cpu", progress=False, val_frames=32))
+    return root, data
+
+
+def test_features_are_the_golden_integers_and_a_mismatch_is_refused(tiny_runs, monkeypatch):
+    from golden import features, run_encoder
+    from pbdcae_gen.checkpoint import load_checkpoint
+    from pbdcae_gen.dataset import DemoFile
+    from pbdcae_gen.export import model_to_bundle
+    root, data = tiny_runs
+    model, _ = load_checkpoint(str(root / "pb"))
+    feats = features_mod.extract(model, str(data), progress=False, cache=False)
+    bundle = model_to_bundle(model)
+    with DemoFile(str(data)) as d:
+        frames = d.frames("ep0001", slice(0, 5))
+    for k in range(5):
+        assert np.array_equal(feats["ep0001"][k], features(bundle, run_encoder(bundle, frames[k])["fc2"]))
+    import golden
+    real = golden.run_encoder
+
+    def off_by_one(b, f):
+        out = real(b, f)
+        out["fc2"] = out["fc2"] + 1
+        return out
+    monkeypatch.setattr(golden, "run_encoder", off_by_one)
+    with pytest.raises(PbdcaeError, match="torch and golden feature integers differ"):
+        features_mod.extract(model, str(data), progress=False, cache=False)
+
+
+def _lstm_settings(root, data, enc, out, **kw):
+    base = dict(encoder=str(root / enc), data=str(data), output=str(root / out), epochs=4, batch_size=2,
+                device="cpu", progress=False, val_every=2, seed=1)
+    base.update(kw)
+    return LstmSettings(**base)
+
+
+def test_lstm_resume_gives_the_uninterrupted_weights(tiny_runs):
+    root, data = tiny_runs
+    train_lstm(_lstm_settings(root, data, "pb", "whole"))
+    assert train_lstm(_lstm_settings(root, data, "pb", "cut"), stop_after_steps=5) == {"stopped_at_step": 5}
+    train_lstm(_lstm_settings(root, data, "pb", "cut", resume=True))
+    a = torch.load(root / "whole" / "lstm.pt", weights_only=True)["state_dict"]
+    b = torch.load(root / "cut" / "lstm.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_tiny_policy_path_end_to_end(tiny_runs, capsys):
+    root, data = tiny_runs
+    for v in ("pb", "fp"):
+        assert main(["train", "lstm", "--encoder", str(root / v), "--data", str(data), "-o", str(root / f"{v}-lstm"),
+                     "--epochs", "6", "--batch-size", "4", "--device", "cpu", "--quiet"]) == 0
+    assert main(["eval", "lstm", str(root / "fp-lstm"), str(root / "pb-lstm"), "--data", str(data),
+                 "-o", str(root / "eval"), "--quiet"]) == 0
+    res = json.loads((root / "eval" / "lstm.json").read_text())
+    assert list(res["models"]) == ["fp", "pb"] and all(m["joint_rmse_deg"] > 0 for m in res["models"].values())
+    assert (root / "eval" / "joints.png").is_file()
+    outs = {}
+    for backend in ("torch", "golden", "csim"):
+        capsys.readouterr()
+        assert main(["run", "--policy", str(root / "pb-lstm"), "--backend", backend, "--data", str(data),
+                     "--episode", "2"]) == 0
+        outs[backend] = capsys.readouterr().out.splitlines()[0].split(": ", 1)[1]
+    assert outs["torch"] == outs["golden"] == outs["csim"]       # same integers, same joints
+    assert main(["run", "--policy", str(root / "fp-lstm"), "--backend", "golden", "--data", str(data)]) == 2
+    assert "float, it has no hardware path" in capsys.readouterr().err
+    # one deployable folder: HLS project + host/ policy files; the policy runs from it
+    assert main(["export", str(root / "pb-lstm"), "-o", str(root / "deploy"), "--vectors", "1"]) == 0
+    assert (root / "deploy" / "host" / "lstm.npz").is_file()
+    capsys.readouterr()
+    assert main(["run", "--policy", str(root / "deploy"), "--backend", "golden", "--data", str(data),
+                 "--episode", "2"]) == 0
+    assert capsys.readouterr().out.splitlines()[0].split(": ", 1)[1] == outs["golden"]
+    assert main(["rollout", "--policy", str(root / "pb-lstm"), "--episodes", "2", "--steps", "30",
+                 "-o", str(root / "roll"), "--quiet"]) == 0
+    roll = json.loads((root / "roll" / "rollouts.json").read_text())
+    assert roll["episodes"] == 2 and len(roll["results"]) == 2 and 0.0 <= roll["success_rate"] <= 1.0
+    assert (root / "roll" / "rollout_00.png").is_file()
+
+
+def test_policy_bad_input(tiny_runs, capsys):
+    root, data = tiny_runs
+    if not (root / "pb-lstm").exists():
+        train_lstm(_lstm_settings(root, data, "pb", "pb-lstm", epochs=1))
+    pol = Policy.from_run(str(root / "pb-lstm"), backend="golden")
+    j = np.zeros(12, np.float32)
+    with pytest.raises(PbdcaeError, match="frame dtype float32, expected uint8"):
+        pol.step(np.zeros((30, 40, 3), np.float32), j, 0.0)
+    with pytest.raises(PbdcaeError, match=r"frame shape \(30, 40, 4\)"):
+        pol.step(np.zeros((30, 40, 4), np.uint8), j, 0.0)
+    bad = j.copy()
+    bad[3] = np.nan
+    with pytest.raises(PbdcaeError, match="NaN/inf reading for r_wrist_roll"):
+        pol.step(np.zeros((30, 40, 3), np.uint8), bad, 0.0)
+    joints, grip = pol.step(np.zeros((300, 400, 3), np.uint8), j, 0.0)     # any frame size
+    assert joints.shape == (12,) and np.isfinite(grip)
+    # the encoder retrained after the LSTM: refused
+    lstm_copy = root / "pb-lstm-copy"
+    shutil.copytree(root / "pb-lstm", lstm_copy)
+    payload = torch.load(lstm_copy / "lstm.pt", weights_only=True)
+    payload["encoder"]["affine_shift"] = payload["encoder"]["affine_shift"] + 1
+    torch.save(payload, lstm_copy / "lstm.pt")
+    assert main(["run", "--policy", str(lstm_copy), "--data", str(data)]) == 2
+    assert "host affine (feature normalization) differs" in capsys.readouterr().err
+    # a policy folder with a file missing
+    assert main(["export", str(root / "pb-lstm"), "-o", str(root / "dep2"), "--vectors", "1"]) == 0
+    os.unlink(root / "dep2" / "host" / "lstm.npz")
+    assert main(["run", "--policy", str(root / "dep2"), "--data", str(data)]) == 2
+    err = capsys.readouterr().err
+    assert "host/lstm.npz missing" in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(LstmFileError, match="field 'fc_w' missing"):
+        LstmRuntime({"norm_mean": np.zeros(3), "norm_std": np.ones(3)})

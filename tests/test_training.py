@@ -1,0 +1,130 @@
+"""DCAE training: exact resume, atomic checkpoints, DDP with gloo, the tiny path end to end."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pbdcae_gen.checkpoint import load_checkpoint
+from pbdcae_gen.cli import main
+from pbdcae_gen.errors import PbdcaeError
+from pbdcae_gen.synthesize import synthesize
+from pbdcae_gen.train_dcae import TrainSettings, train
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def tiny_demos(tmp_path_factory):
+    path = tmp_path_factory.mktemp("demos") / "tiny.h5"
+    synthesize(str(path), 6, seed=0, height=23, width=21, length=60, progress=False)
+    return path
+
+
+def _settings(data, out, **kw):
+    base = dict(data=str(data), output=str(out), variant="pb", preset="tiny", epochs=2, batch_size=8,
+                seed=3, frames_per_epoch=96, val_frames=32, device="cpu", progress=False, threads=1)
+    base.update(kw)
+    return TrainSettings(**base)
+
+
+def _weights(run):
+    model, _ = load_checkpoint(str(run))
+    return model.state_dict()
+
+
+def _same(a, b):
+    return all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("stop_after", [5, 12, 17])      # mid-epoch with a checkpoint, at an epoch end, mid-epoch
+def test_resume_after_a_kill_gives_the_uninterrupted_weights(tiny_demos, tmp_path, stop_after):
+    train(_settings(tiny_demos, tmp_path / "whole"))
+    s = _settings(tiny_demos, tmp_path / "cut", checkpoint_every=4)
+    r = train(s, stop_after_steps=stop_after)                # stops without saving, as a kill would
+    assert r == {"stopped_at_step": stop_after}
+    train(_settings(tiny_demos, tmp_path / "cut", checkpoint_every=4, resume=True))
+    assert _same(_weights(tmp_path / "whole"), _weights(tmp_path / "cut"))
+    a = (tmp_path / "whole" / "log.csv").read_text().splitlines()
+    b = (tmp_path / "cut" / "log.csv").read_text().splitlines()
+    assert len(a) == len(b) == 3                              # header + one row per epoch, none doubled
+    assert [r.split(",")[:5] for r in a] == [r.split(",")[:5] for r in b]
+
+
+def test_resume_with_other_settings_is_refused_and_existing_runs_protected(tiny_demos, tmp_path):
+    train(_settings(tiny_demos, tmp_path / "r", epochs=1))
+    with pytest.raises(PbdcaeError, match="'batch_size' was 8, this run asks for 16"):
+        train(_settings(tiny_demos, tmp_path / "r", batch_size=16, resume=True))
+    with pytest.raises(PbdcaeError, match="already exists"):
+        train(_settings(tiny_demos, tmp_path / "r"))
+    more = train(_settings(tiny_demos, tmp_path / "r", epochs=2, resume=True))   # more epochs: allowed
+    assert more["epoch"] == 2
+
+
+def test_a_kill_during_checkpointing_keeps_the_last_checkpoint(tiny_demos, tmp_path, monkeypatch):
+    run = tmp_path / "r"
+    train(_settings(tiny_demos, run, epochs=1))
+    before = _weights(run)
+    real_save = torch.save
+
+    def dying_save(obj, f, *a, **k):
+        with open(f, "wb") as fh:
+            fh.write(b"PK\x03\x04 half a checkpoint")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", dying_save)
+    with pytest.raises(KeyboardInterrupt):
+        train(_settings(tiny_demos, run, epochs=2, resume=True))
+    monkeypatch.setattr(torch, "save", real_save)
+    assert _same(before, _weights(run))
+    assert not [p for p in os.listdir(run) if p.startswith(".ckpt-")]
+
+
+def test_wrong_frame_size_is_refused(tiny_demos, tmp_path):
+    with pytest.raises(PbdcaeError, match="frames are 23x21, the model expects 19x17"):
+        train(_settings(tiny_demos, tmp_path / "r", preset="small"))
+
+
+def test_ddp_two_cpu_processes_with_gloo(tiny_demos, tmp_path):
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "pbdcae_gen.cli", "train", "dcae", "--data", str(tiny_demos), "--preset", "tiny",
+           "--variant", "pb", "--epochs", "2", "--batch-size", "8", "--frames-per-epoch", "96",
+           "--val-frames", "32", "--device", "cpu", "--threads", "1", "--quiet", "-o", str(out)]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
+    assert p.returncode == 0, p.stderr[-3000:]
+    run = json.loads((out / "run.json").read_text())
+    assert run["world_size"] == 2
+    rows = (out / "log.csv").read_text().splitlines()
+    assert len(rows) == 3
+    # 96 frames per epoch over 2 ranks of batch 8: 6 steps per epoch, 96 frames seen per epoch
+    assert rows[-1].split(",")[1:3] == ["12", "192"]
+    model, meta = load_checkpoint(str(out))
+    assert meta["epoch"] == 2
+
+
+def test_tiny_path_end_to_end(tiny_demos, tmp_path, capsys):
+    """synth -> train pb/fp/fb -> eval -> export PB -> csim, all through the CLI."""
+    demos = tmp_path / "demos.h5"
+    assert main(["data", "synth", "-o", str(demos), "--episodes", "6", "--preset", "tiny", "--length", "60",
+                 "--quiet"]) == 0
+    for v in ("pb", "fp", "fb"):
+        assert main(["train", "dcae", "--data", str(demos), "--preset", "tiny", "--variant", v, "--epochs", "2",
+                     "--batch-size", "16", "--device", "cpu", "--quiet", "-o", str(tmp_path / v)]) == 0
+    assert main(["eval", "dcae", *(str(tmp_path / v) for v in ("fp", "fb", "pb")), "--data", str(demos),
+                 "-o", str(tmp_path / "eval")]) == 0
+    res = json.loads((tmp_path / "eval" / "psnr.json").read_text())
+    assert list(res["models"]) == ["fp", "fb", "pb"]
+    assert all(5 < m["psnr_db"] < 60 for m in res["models"].values())
+    assert (tmp_path / "eval" / "reconstructions.png").stat().st_size > 1000
+    assert main(["export", str(tmp_path / "pb"), "-o", str(tmp_path / "hls"), "--vectors", "2"]) == 0
+    capsys.readouterr()
+    assert main(["csim", str(tmp_path / "hls"), "--frames", "4"]) == 0
+    assert "bit-exact at every layer boundary" in capsys.readouterr().out
