@@ -26,7 +26,8 @@ csim: install
 	$(PY) -m pytest -q -m csim
 
 # The main job on the embedded default (paper preset), kept small enough for a CPU:
-# synthetic demonstrations -> train the PB-DCAE briefly -> PSNR -> Table I -> HLS project -> C-sim vs golden.
+# synthetic demonstrations -> train the PB-DCAE briefly -> PSNR -> Table I -> LSTM on its features
+# -> one deployable folder (HLS project + host/ policy files) -> C-sim vs golden -> policy replay on the C-sim.
 demo: install
 	rm -rf $(DEMO)
 	mkdir -p $(DEMO)
@@ -35,12 +36,15 @@ demo: install
 	$(GEN) train dcae --variant pb --data $(DEMO)/demos.h5 -o $(DEMO)/runs/pb --epochs 1 --frames-per-epoch 512 --quiet
 	$(GEN) eval dcae $(DEMO)/runs/pb --data $(DEMO)/demos.h5 -o $(DEMO)/eval --max-frames 128
 	$(GEN) report $(DEMO)/runs/pb
-	$(GEN) export $(DEMO)/runs/pb -o $(DEMO)/hls
+	$(GEN) train lstm --encoder $(DEMO)/runs/pb --data $(DEMO)/demos.h5 -o $(DEMO)/runs/pb-lstm --epochs 20 --quiet
+	$(GEN) export $(DEMO)/runs/pb-lstm -o $(DEMO)/hls
 	$(GEN) csim $(DEMO)/hls --frames 8
+	$(GEN) run --policy $(DEMO)/hls --backend csim --data $(DEMO)/demos.h5 --episode 2
 
 bench: install
 	$(PY) benchmarks/bench_core.py
 	$(PY) benchmarks/bench_data.py
+	$(PY) benchmarks/bench_policy.py
 
 clean:
 	rm -rf build .pytest_cache .hypothesis

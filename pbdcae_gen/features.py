@@ -21,7 +21,7 @@ import torch
 
 from .dataset import DemoFile
 from .errors import PbdcaeError
-from .model import PBDCAE, frames_to_tensor, layer_boundaries
+from .model import PBDCAE, frames_to_tensor
 
 
 def model_hash(model: PBDCAE) -> str:
@@ -34,8 +34,10 @@ def model_hash(model: PBDCAE) -> str:
 
 @torch.no_grad()
 def feature_integers(model: PBDCAE, frames: np.ndarray) -> np.ndarray:
-    name = f"fc{len(model.fcs)}"
-    return layer_boundaries(model, frames)[name]
+    """The feature layer's integers (int64), computed by torch in eval mode."""
+    model.eval()
+    acc = model.feature_accumulator(frames_to_tensor(np.ascontiguousarray(frames)))
+    return torch.round(acc).to(torch.int64).numpy()
 
 
 @torch.no_grad()

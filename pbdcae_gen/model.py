@@ -153,6 +153,16 @@ class PBDCAE(nn.Module):
                 taps[f"fc{i}"] = x
         return x
 
+    def feature_accumulator(self, x: torch.Tensor) -> torch.Tensor:
+        """The feature layer's accumulator (before the host affine): the integers the
+        FPGA outputs for a binary encoder, as float values.  Call in eval mode."""
+        for conv in self.convs:
+            x = conv(x)
+        x = x.permute(0, 2, 3, 1).reshape(x.shape[0], -1)
+        for fc in self.fcs[:-1]:
+            x = fc(x)
+        return self.fcs[-1].accumulate(x)
+
     def forward(self, x):
         z = self.encode(x)
         return self.decoder(z), z

@@ -1,5 +1,5 @@
 """Camera frame -> model input: centre-crop to the model's aspect ratio, then
-resize (Pillow bilinear, which low-pass filters when it shrinks) to H x W, RGB uint8.
+resize (Pillow: integer box reduction, then bilinear; both low-pass filter when shrinking) to H x W, RGB uint8.
 Used by the importers and by the policy runtime, so recordings and live frames
 go through the same steps."""
 from __future__ import annotations
@@ -37,4 +37,5 @@ def to_model_input(image, out_h: int, out_w: int, where: str = "frame") -> np.nd
     if img.size == (out_w, out_h):
         return np.asarray(img, dtype=np.uint8).copy()
     box = center_crop_box(img.size[1], img.size[0], out_h, out_w)
-    return np.asarray(img.resize((out_w, out_h), Image.BILINEAR, box=box), dtype=np.uint8)
+    # reducing_gap: a box-filter reduction by an integer factor first, then bilinear (fast, still low-passed)
+    return np.array(img.resize((out_w, out_h), Image.BILINEAR, box=box, reducing_gap=2.0), dtype=np.uint8)
