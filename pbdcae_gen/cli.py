@@ -5,6 +5,7 @@ Every user error ends as one line on stderr, 'pbdcae-gen: error: ...', exit stat
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -212,9 +213,10 @@ def cmd_train_dcae(args) -> None:
                       epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                       frames_per_epoch=args.frames_per_epoch, val_frames=args.val_frames,
                       checkpoint_every=args.checkpoint_every, device=args.device, workers=args.workers,
-                      threads=args.threads, resume=args.resume, force=args.force, progress=not args.quiet)
+                      threads=args.threads, init_from=args.init_from or "", resume=args.resume, force=args.force,
+                      progress=not args.quiet)
     r = train(s)
-    if r.get("world_size", 1) == 1 or int(__import__("os").environ.get("RANK", "0")) == 0:
+    if int(os.environ.get("RANK", "0")) == 0:            # under torchrun only rank 0 reports
         print(f"{args.output}: {r.get('epoch', 0)} epoch(s), {r.get('global_step', 0)} steps, "
               f"val PSNR {r.get('val_psnr_db', float('nan')):.2f} dB on the per-epoch validation subset")
 
@@ -357,6 +359,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", help="auto, cpu or cuda")
     p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
+    p.add_argument("--init-from", help="start from this checkpoint's weights (fine-tune; fresh optimizer)")
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder")
     p.add_argument("--force", action="store_true", help="restart, replacing an existing run")
     p.add_argument("--quiet", action="store_true")

@@ -95,9 +95,13 @@ class Decoder(nn.Module):
         self.final_map = cfg.final_map()
         self.deconv = nn.ModuleList()
         self.deconv_bn = nn.ModuleList()
+        # A 3x3 stride-2 transposed conv maps n -> 2n + 1; the pre-pool size can be one more.
+        # That last row/column gets no input at all (output_padding would leave it a constant
+        # band that grows through the layers), so the decoder replicates its neighbour instead.
+        self.edge_pad = []
         for (h, w, cin, cout) in reversed(cfg.conv_shapes()):
-            op = (h - (2 * (pooled(h) - 1) + 3), w - (2 * (pooled(w) - 1) + 3))
-            self.deconv.append(nn.ConvTranspose2d(cout, cin, 3, stride=2, output_padding=op, bias=False))
+            self.edge_pad.append((h - (2 * pooled(h) + 1), w - (2 * pooled(w) + 1)))
+            self.deconv.append(nn.ConvTranspose2d(cout, cin, 3, stride=2, bias=False))
             self.deconv_bn.append(nn.BatchNorm2d(cin))
 
     def _act(self, y):
@@ -109,9 +113,12 @@ class Decoder(nn.Module):
         h, w, c = self.final_map
         y = z.reshape(-1, h, w, c).permute(0, 3, 1, 2)
         last = len(self.deconv) - 1
-        for i, (dc, bn) in enumerate(zip(self.deconv, self.deconv_bn)):
+        for i, (dc, bn, (ph, pw)) in enumerate(zip(self.deconv, self.deconv_bn, self.edge_pad)):
             wgt = sign_weight(dc.weight) if self.binary else dc.weight
-            y = bn(F.conv_transpose2d(y, wgt, stride=2, output_padding=dc.output_padding))
+            y = F.conv_transpose2d(y, wgt, stride=2)
+            if ph or pw:
+                y = F.pad(y, (0, pw, 0, ph), mode="replicate")
+            y = bn(y)
             y = torch.sigmoid(y) if i == last else self._act(y)
         return y
 

@@ -33,7 +33,7 @@ from .runlog import EpochLog, check_resume_settings, write_json_atomic
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
-RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "seed", "frames_per_epoch", "world_size")
+RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "seed", "frames_per_epoch", "world_size", "init_from")
 
 
 @dataclass
@@ -52,6 +52,7 @@ class TrainSettings:
     device: str = "auto"
     workers: int = 0
     threads: int = 0                 # torch CPU threads; 0: torch's default
+    init_from: str = ""              # start from this checkpoint's weights (a fine-tune); optimizer fresh
     resume: bool = False
     force: bool = False
     progress: bool = True
@@ -117,9 +118,16 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
         ts = payload["train_state"]
         opt.load_state_dict(ts["optimizer"])
         state.update({k: ts[k] for k in state})
-    elif d.main:
-        os.makedirs(s.output, exist_ok=True)
-        write_json_atomic(os.path.join(s.output, "run.json"), settings)
+    else:
+        if s.init_from:
+            start, _ = load_checkpoint(s.init_from)
+            if start.cfg != cfg:
+                raise PbdcaeError(f"--init-from {s.init_from}: config {start.cfg} differs from preset "
+                                  f"{s.preset} variant {s.variant}")
+            model.load_state_dict(start.state_dict())
+        if d.main:
+            os.makedirs(s.output, exist_ok=True)
+            write_json_atomic(os.path.join(s.output, "run.json"), settings)
     barrier(d)
 
     net = model
