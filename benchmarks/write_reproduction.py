@@ -41,7 +41,9 @@ def machine() -> str:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--root", required=True)
-    ap.add_argument("--epoch", type=int, required=True, help="the DCAE epoch evaluated for all three variants")
+    ap.add_argument("--phases", default="runs/{v}:3,runs/{v}-ft:1",
+                    help="DCAE training phases, folder pattern:epochs each, in order (the last phase's "
+                         "epoch snapshot is the evaluated model)")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "reproduction.json"))
     a = ap.parse_args()
     root = a.root
@@ -49,15 +51,24 @@ def main():
         train_steps = sum(e.length for e in d.episodes if e.split == "train")
         val_steps = sum(e.length for e in d.episodes if e.split == "val")
         episodes = len(d.episodes)
-    runs = {v: json.load(open(os.path.join(root, "runs", v, "run.json"))) for v in ("fp", "fb", "pb")}
-    logs = {v: read_log(os.path.join(root, "runs", v, "log.csv")) for v in ("fp", "fb", "pb")}
-    rows = {v: next(r for r in logs[v] if int(r["epoch"]) == a.epoch) for v in logs}
+    phases = [(p.split(":")[0], int(p.split(":")[1])) for p in a.phases.split(",")]
+    frames_seen, wall, first = {}, {}, None
+    for v in ("fp", "fb", "pb"):
+        frames_seen[v], wall[v] = 0, 0.0
+        for pattern, ep in phases:
+            folder = os.path.join(root, pattern.format(v=v))
+            run = json.load(open(os.path.join(folder, "run.json")))
+            first = first or run
+            row = next(r for r in read_log(os.path.join(folder, "log.csv")) if int(r["epoch"]) == ep)
+            frames_seen[v] += int(row["frames_seen"])
+            wall[v] += float(row["wall_s"])
     psnr = json.load(open(os.path.join(root, "eval", "psnr.json")))["models"]
     out = {
-        "preset": runs["pb"]["preset"], "episodes": episodes, "train_steps": train_steps, "val_steps": val_steps,
-        "epochs": a.epoch, "frames_per_epoch": runs["pb"]["frames_per_epoch"], "batch_size": runs["pb"]["batch_size"],
-        "lr": runs["pb"]["lr"], "frames_seen": int(rows["pb"]["frames_seen"]),
-        "wall_s": {v: float(rows[v]["wall_s"]) for v in rows}, "device": "cpu",
+        "preset": first["preset"], "episodes": episodes, "train_steps": train_steps, "val_steps": val_steps,
+        "epochs": sum(ep for _, ep in phases), "frames_per_epoch": first["frames_per_epoch"],
+        "batch_size": first["batch_size"], "lr": first["lr"], "frames_seen": frames_seen["pb"],
+        "phases": [{"folder": pat, "epochs": ep} for pat, ep in phases],
+        "wall_s": {v: round(w, 1) for v, w in wall.items()}, "device": "cpu",
         "machine": machine(),
         "psnr_db": {v: psnr[v]["psnr_db"] for v in ("fp", "fb", "pb")},
         "psnr_frames": psnr["pb"]["frames"],

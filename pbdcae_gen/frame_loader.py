@@ -1,7 +1,7 @@
 """Torch access to a demonstration file's frames, streamed from disk.
 
-Only the index (episode, step) lives in memory; each worker process opens the
-HDF5 file itself on first use (h5py handles must not cross a fork).  Batched
+For data larger than RAM_CACHE_BYTES only the index (episode, step) lives in
+memory; each worker process opens the HDF5 file itself on first use (h5py handles must not cross a fork).  Batched
 reads (__getitems__, which torch's DataLoader uses when present) fetch the
 frames of one episode with a single sorted HDF5 read.
 """
@@ -17,8 +17,12 @@ from .dataset import DemoFile
 from .errors import PbdcaeError
 
 
+RAM_CACHE_BYTES = 1 << 30      # a split whose frames fit in this many bytes is held in memory
+
+
 class FrameDataset(torch.utils.data.Dataset):
-    def __init__(self, path: str, split: str | None, height: int, width: int, max_frames: int = 0):
+    def __init__(self, path: str, split: str | None, height: int, width: int, max_frames: int = 0,
+                 ram_cache_bytes: int = RAM_CACHE_BYTES):
         self.path = str(path)
         with DemoFile(self.path) as demos:
             if (demos.height, demos.width) != (height, width):
@@ -34,6 +38,15 @@ class FrameDataset(torch.utils.data.Dataset):
             keep = np.linspace(0, len(self.index) - 1, max_frames).round().astype(np.int64)
             self.index = self.index[keep]
         self._file, self._pid = None, None
+        # small data (the tiny preset, tests) is read once into memory, where random access is cheap;
+        # anything larger streams from disk
+        self._ram = None
+        if len(self.index) * height * width * 3 <= ram_cache_bytes:
+            eps = self._episodes()
+            frames = {e: eps[n]["frames"][()] for e, n in enumerate(self.names)}
+            self._ram = np.stack([frames[e][t] for e, t in self.index])
+            self._file.close()
+            self._file = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -44,10 +57,15 @@ class FrameDataset(torch.utils.data.Dataset):
         return self._file["episodes"]
 
     def __getitem__(self, i: int) -> torch.Tensor:
+        if self._ram is not None:
+            return torch.from_numpy(self._ram[i])
         e, t = self.index[i]
         return torch.from_numpy(self._episodes()[self.names[e]]["frames"][t])
 
     def __getitems__(self, indices) -> list:
+        if self._ram is not None:
+            block = self._ram[np.asarray(indices, dtype=np.int64)]
+            return [torch.from_numpy(f) for f in block]
         rows = self.index[np.asarray(indices, dtype=np.int64)]
         out: list = [None] * len(rows)
         episodes = self._episodes()

@@ -263,3 +263,17 @@ def test_data_show_writes_a_png(tmp_path):
     assert main(["data", "show", str(path), "--episode", "1", "-o", str(tmp_path / "ep.png")]) == 0
     with Image.open(tmp_path / "ep.png") as im:
         assert im.size[0] > 400 and im.size[1] > 300
+
+
+def test_loader_streams_and_caches_the_same_frames(tmp_path):
+    from pbdcae_gen.frame_loader import FrameDataset
+    path = tmp_path / "d.h5"
+    synthesize(str(path), 3, seed=3, height=16, width=16, length=40, progress=False)
+    ram = FrameDataset(str(path), "train", 16, 16)
+    disk = FrameDataset(str(path), "train", 16, 16, ram_cache_bytes=0)      # streams from the file
+    assert ram._ram is not None and disk._ram is None and len(ram) == len(disk)
+    idx = [len(ram) - 1, 3, 0, 3, len(ram) // 2]                             # unsorted, repeated, two episodes
+    for a, b in zip(ram.__getitems__(idx), disk.__getitems__(idx)):
+        assert np.array_equal(a.numpy(), b.numpy())
+    with DemoFile(str(path)) as d:
+        assert np.array_equal(disk[0].numpy(), d.frames(d.names("train")[0], 0))
