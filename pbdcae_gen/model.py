@@ -22,8 +22,20 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .binarize import sign_activation, sign_weight
+from .binarize import hard_sign, sign_activation, sign_weight
 from .config import ModelConfig, pooled
+
+
+def binary_weight(module: nn.Module) -> torch.Tensor:
+    """sign(weight) with the straight-through gradient while training; in inference
+    (no grad) the signs are computed once per weight version and reused, which makes
+    single-frame encoding (the policy's torch backend) cheap."""
+    if module.training or torch.is_grad_enabled():
+        return sign_weight(module.weight)
+    key = (module.weight.data_ptr(), module.weight._version)
+    if getattr(module, "_sign_key", None) != key:
+        module._sign_cache, module._sign_key = hard_sign(module.weight.detach()), key
+    return module._sign_cache
 
 
 class EncoderConv(nn.Module):
@@ -38,7 +50,7 @@ class EncoderConv(nn.Module):
     def accumulate(self, x: torch.Tensor) -> torch.Tensor:
         if not self.binary:
             return F.conv2d(x / 255.0 if self.first else x, self.weight, padding=1)
-        w = sign_weight(self.weight)
+        w = binary_weight(self)
         if self.first:                       # pixels: pad with pixel value 0
             return F.conv2d(x, w, padding=1)
         return F.conv2d(F.pad(x, (1, 1, 1, 1), value=-1.0), w)   # +-1 map: pad with -1
@@ -62,7 +74,7 @@ class EncoderDense(nn.Module):
         self.bn = nn.BatchNorm1d(nout)
 
     def accumulate(self, x):
-        return F.linear(x, sign_weight(self.weight) if self.binary else self.weight)
+        return F.linear(x, binary_weight(self) if self.binary else self.weight)
 
     def host_affine(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(scale, shift) float32 with features = scale * a + shift, from the BN running statistics."""
