@@ -84,7 +84,9 @@ def main():
                      for v in ("fp", "fb", "pb") if os.path.isdir(os.path.join(root, "runs", f"{v}-lstm"))}
         if lstm_runs:
             r = next(iter(lstm_runs.values()))
-            out["lstm_budget"] = {"epochs": r["epochs"], "batch_size": r["batch_size"], "lr": r["lr"],
+            v0 = next(iter(lstm_runs))
+            last = read_log(os.path.join(root, "runs", f"{v0}-lstm", "log.csv"))[-1]   # run.json keeps the first --epochs
+            out["lstm_budget"] = {"epochs": int(last["epoch"]), "steps": int(last["global_step"]), "batch_size": r["batch_size"], "lr": r["lr"],
                                   "alpha": r["alpha"], "beta": r["beta"], "gamma": r["gamma"]}
     succ = {}
     for v in ("fp", "pb"):
