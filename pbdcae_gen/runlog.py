@@ -11,6 +11,13 @@ import tempfile
 from .errors import PbdcaeError
 
 
+def usual_mode(path: str) -> None:
+    """mkstemp creates 0600 files; results get the mode the user's umask gives a new file."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def write_json_atomic(path: str, data, sort_keys: bool = True) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
@@ -18,6 +25,7 @@ def write_json_atomic(path: str, data, sort_keys: bool = True) -> None:
     with os.fdopen(fd, "w") as f:
         json.dump(data, f, indent=2, sort_keys=sort_keys)
         f.write("\n")
+    usual_mode(tmp)
     os.replace(tmp, path)
 
 

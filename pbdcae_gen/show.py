@@ -9,6 +9,7 @@ import numpy as np
 
 from .dataset import DemoFile
 from .errors import PbdcaeError
+from .runlog import usual_mode
 from .synth.kinematics import JOINT_NAMES
 
 
@@ -19,6 +20,7 @@ def save_figure_atomic(fig, path: str) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, format="png", dpi=110)
+        usual_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
