@@ -35,8 +35,8 @@ def bench_demonstrator(episodes: int) -> float:
     return frames / (time.perf_counter() - t0)
 
 
-def bench_loader(path: str, h: int, w: int, batches: int) -> float:
-    ds = FrameDataset(path, "train", h, w)
+def bench_loader(path: str, h: int, w: int, batches: int, ram: bool = False) -> float:
+    ds = FrameDataset(path, "train", h, w, ram_cache_bytes=(1 << 30) if ram else 0)
     order = np.random.default_rng(0).permutation(len(ds))[: batches * 32]
     loader = torch.utils.data.DataLoader(ds, batch_sampler=[order[i:i + 32] for i in range(0, len(order), 32)],
                                          collate_fn=stack_frames)
@@ -78,15 +78,17 @@ def main() -> None:
         path = os.path.join(tmp, "d.h5")
         synthesize(path, 6, seed=0, length=220, progress=False)
         lfps = bench_loader(path, 142, 142, 10 if a.quick else 40)
-        print(f"loader (HDF5 on disk, random batches of 32, 142x142): {lfps:.0f} frames/s")
+        print(f"loader (streamed from HDF5, random batches of 32, 142x142): {lfps:.0f} frames/s")
         synthesize(path, 6, seed=0, height=23, width=21, length=220, progress=False, force=True)
-        tiny_lfps = bench_loader(path, 23, 21, 10 if a.quick else 40)
-        print(f"loader (23x21, tiny preset): {tiny_lfps:.0f} frames/s")
+        tiny_stream = bench_loader(path, 23, 21, 10 if a.quick else 40)
+        tiny_lfps = bench_loader(path, 23, 21, 10 if a.quick else 40, ram=True)
+        print(f"loader (23x21, tiny preset): streamed {tiny_stream:.0f} frames/s, "
+              f"held in RAM (splits < 1 GiB) {tiny_lfps:.0f} frames/s")
     print("DCAE training (batch 32, CPU):")
     for name, steps in (("tiny", 40), ("small", 40), ("paper", 2 if a.quick else 4)):
         for variant in ("pb", "fp", "fb"):
             t = bench_training(name, variant, steps)
-            loader = lfps if name == "paper" else tiny_lfps
+            loader = lfps if name == "paper" else tiny_lfps     # paper-size data streams, tiny/small fit in RAM
             print(f"  {name:<6} {variant}: {t:8.1f} frames/s   loader / training = {loader / t:6.1f}x (goal >= 5)")
 
 
