@@ -6,12 +6,12 @@ from __future__ import annotations
 import os
 import pickle
 import re
-import tempfile
 import warnings
 import zipfile
 
 import torch
 
+from .atomic import atomic_path
 from .config import ModelConfig
 from .errors import PbdcaeError
 from .model import PBDCAE
@@ -38,27 +38,23 @@ def save_checkpoint(model: PBDCAE, path: str, meta: dict | None = None, train_st
 
 
 def atomic_torch_save(payload, path: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".ckpt-", suffix=".pt", dir=folder)
-    os.close(fd)
-    try:
+    with atomic_path(path, prefix=".ckpt-", suffix=".pt") as tmp:
         torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+
+
+def resolve_run_file(path: str, name: str, what: str) -> str:
+    """A run folder stands for its checkpoint file `name`."""
+    if os.path.isdir(path):
+        inner = os.path.join(path, name)
+        if not os.path.isfile(inner):
+            raise PbdcaeError(f"{path}: a folder without {name} (expected {what})")
+        return inner
+    return path
 
 
 def resolve_model_path(path: str) -> str:
-    """A run folder (from `train dcae`) stands for its model.pt."""
-    if os.path.isdir(path):
-        inner = os.path.join(path, "model.pt")
-        if not os.path.isfile(inner):
-            raise PbdcaeError(f"{path}: a folder without model.pt (expected a training run folder or a checkpoint)")
-        return inner
-    return path
+    """A `train dcae` run folder stands for its model.pt."""
+    return resolve_run_file(path, "model.pt", "a training run folder or a checkpoint")
 
 
 def read_payload(path: str, fmt: str = CHECKPOINT_FORMAT) -> dict:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 
+from .atomic import usual_mode
 from .errors import PbdcaeError
 from .synth.kinematics import GRIPPER_NAME, JOINT_NAMES
 
@@ -70,9 +71,7 @@ class DemoWriter:
     def close(self, ok: bool = True) -> None:
         self.file.close()
         if ok and self.count:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self.tmp, 0o666 & ~umask)        # mkstemp makes 0600; the final file gets the usual mode
+            usual_mode(self.tmp)
             os.replace(self.tmp, self.path)
         else:
             os.unlink(self.tmp)

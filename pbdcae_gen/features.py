@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 
 import numpy as np
 import torch
 
+from .atomic import atomic_path
 from .dataset import DemoFile
 from .errors import PbdcaeError
 from .model import PBDCAE, frames_to_tensor
@@ -98,13 +98,6 @@ def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, pr
             out[e.name] = np.concatenate(feats)
         bar.close()
     if cache:
-        os.makedirs(os.path.dirname(cache_path), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".feat-", suffix=".npz", dir=os.path.dirname(cache_path))
-        os.close(fd)
-        try:
+        with atomic_path(cache_path, prefix=".feat-", suffix=".npz") as tmp:   # .npz: savez adds none
             np.savez(tmp, **out)
-            os.replace(tmp, cache_path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
     return out

@@ -7,12 +7,11 @@
 """
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import torch
 
-from .checkpoint import atomic_torch_save, read_payload
+from .checkpoint import atomic_torch_save, read_payload, resolve_run_file
 from .errors import PbdcaeError
 from .lstm_model import MotionLSTM, Normalizer
 
@@ -32,12 +31,7 @@ def save_lstm(path: str, model: MotionLSTM, norm: Normalizer, encoder: dict, dim
 
 
 def resolve_lstm_path(path: str) -> str:
-    if os.path.isdir(path):
-        inner = os.path.join(path, "lstm.pt")
-        if not os.path.isfile(inner):
-            raise PbdcaeError(f"{path}: a folder without lstm.pt (expected a `train lstm` run folder)")
-        return inner
-    return path
+    return resolve_run_file(path, "lstm.pt", "a `train lstm` run folder")
 
 
 def load_lstm(path: str):

@@ -6,27 +6,15 @@ from __future__ import annotations
 import csv
 import json
 import os
-import tempfile
 
+from .atomic import atomic_path
 from .errors import PbdcaeError
 
 
-def usual_mode(path: str) -> None:
-    """mkstemp creates 0600 files; results get the mode the user's umask gives a new file."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
-
-
 def write_json_atomic(path: str, data, sort_keys: bool = True) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=folder)
-    with os.fdopen(fd, "w") as f:
+    with atomic_path(path, suffix=".json") as tmp, open(tmp, "w") as f:
         json.dump(data, f, indent=2, sort_keys=sort_keys)
         f.write("\n")
-    usual_mode(tmp)
-    os.replace(tmp, path)
 
 
 def check_resume_settings(run_dir: str, settings: dict, must_match: tuple) -> None:
@@ -48,12 +36,10 @@ class EpochLog:
         if resume_step is not None and os.path.isfile(self.path):
             with open(self.path, newline="") as f:
                 rows = [r for r in csv.DictReader(f) if int(r.get("global_step", 0)) <= resume_step]
-        fd, tmp = tempfile.mkstemp(prefix=".log-", suffix=".csv", dir=run_dir)
-        with os.fdopen(fd, "w", newline="") as f:
+        with atomic_path(self.path, prefix=".log-", suffix=".csv") as tmp, open(tmp, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
             w.writeheader()
             w.writerows(rows)
-        os.replace(tmp, self.path)
         self.tb = None
         if tensorboard:
             try:

@@ -3,28 +3,18 @@ frames above a plot of the 12 joint angles and the gripper command."""
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
 
 from .dataset import DemoFile
 from .errors import PbdcaeError
-from .runlog import usual_mode
+from .atomic import atomic_path
 from .synth.kinematics import JOINT_NAMES
 
 
 def save_figure_atomic(fig, path: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".fig-", suffix=".png", dir=folder)
-    os.close(fd)
-    try:
+    with atomic_path(path, prefix=".fig-", suffix=".png") as tmp:
         fig.savefig(tmp, format="png", dpi=110)
-        usual_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def show_episode(data: str, episode: str, output: str, frames: int = 16) -> str:

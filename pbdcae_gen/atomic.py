@@ -1,0 +1,32 @@
+"""Writing a file so that it appears complete or not at all: into a temporary name
+beside it, then rename.  The one place for that pattern."""
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+
+
+def usual_mode(path: str) -> None:
+    """mkstemp creates 0600 files; results get the mode the user's umask gives a new file."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
+@contextmanager
+def atomic_path(path: str, prefix: str = ".tmp-", suffix: str = ""):
+    """with atomic_path("out.json", suffix=".json") as tmp: write tmp  -> renamed to out.json on
+    success, removed on any exception (a kill leaves at most a dot-file, never a partial `path`)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        usual_mode(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
