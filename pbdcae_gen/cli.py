@@ -210,7 +210,8 @@ def cmd_data_show(args) -> None:
 def cmd_train_dcae(args) -> None:
     from .train_dcae import TrainSettings, train
     s = TrainSettings(data=args.data, output=args.output, variant=args.variant, preset=args.preset,
-                      epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
+                      epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                      lr_schedule=args.lr_schedule, lr_min=args.lr_min, seed=args.seed,
                       frames_per_epoch=args.frames_per_epoch, val_frames=args.val_frames,
                       checkpoint_every=args.checkpoint_every, device=args.device, workers=args.workers,
                       threads=args.threads, init_from=args.init_from or "", resume=args.resume, force=args.force,
@@ -352,6 +353,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=10, help="total epochs (also with --resume)")
     p.add_argument("--batch-size", type=int, default=32, help="per process")
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"),
+                   help="cosine: decay per step from --lr to --lr-min over all epochs")
+    p.add_argument("--lr-min", type=float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames-per-epoch", type=int, default=0, help="0: the whole training split")
     p.add_argument("--val-frames", type=int, default=256, help="validation frames for the per-epoch PSNR")

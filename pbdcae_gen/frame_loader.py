@@ -1,9 +1,10 @@
 """Torch access to a demonstration file's frames, streamed from disk.
 
 For data larger than RAM_CACHE_BYTES only the index (episode, step) lives in
-memory; each worker process opens the HDF5 file itself on first use (h5py handles must not cross a fork).  Batched
-reads (__getitems__, which torch's DataLoader uses when present) fetch the
-frames of one episode with a single sorted HDF5 read.
+memory; each worker process opens the HDF5 file itself on first use (h5py handles must not cross a fork)
+and keeps one handle per episode's frames.  Frames are read one chunk (= one frame) at a time: h5py's
+fancy indexing (ds[[i, j, ...]]) on a chunked, compressed dataset is two orders of magnitude slower
+(~260 ms against ~1 ms for 32 frames at 142x142 in benchmarks/bench_data.py's setting).
 """
 from __future__ import annotations
 
@@ -37,47 +38,42 @@ class FrameDataset(torch.utils.data.Dataset):
         if max_frames and len(self.index) > max_frames:     # evenly spaced subset, deterministic
             keep = np.linspace(0, len(self.index) - 1, max_frames).round().astype(np.int64)
             self.index = self.index[keep]
-        self._file, self._pid = None, None
+        self._file, self._pid, self._frames = None, None, None
         # small data (the tiny preset, tests) is read once into memory, where random access is cheap;
         # anything larger streams from disk
         self._ram = None
         if len(self.index) * height * width * 3 <= ram_cache_bytes:
-            eps = self._episodes()
-            frames = {e: eps[n]["frames"][()] for e, n in enumerate(self.names)}
+            frames = [ds[()] for ds in self._episode_frames()]
             self._ram = np.stack([frames[e][t] for e, t in self.index])
             self._file.close()
-            self._file = None
+            self._file, self._frames = None, None
 
     def __len__(self) -> int:
         return len(self.index)
 
-    def _episodes(self):
+    def _episode_frames(self) -> list:
+        """The frames dataset of every episode, opened once per process."""
         if self._file is None or self._pid != os.getpid():
             self._file, self._pid = h5py.File(self.path, "r"), os.getpid()
-        return self._file["episodes"]
+            episodes = self._file["episodes"]
+            self._frames = [episodes[n]["frames"] for n in self.names]
+        return self._frames
 
     def __getitem__(self, i: int) -> torch.Tensor:
         if self._ram is not None:
             return torch.from_numpy(self._ram[i])
         e, t = self.index[i]
-        return torch.from_numpy(self._episodes()[self.names[e]]["frames"][t])
+        return torch.from_numpy(self._episode_frames()[e][t])
 
     def __getitems__(self, indices) -> list:
         if self._ram is not None:
             block = self._ram[np.asarray(indices, dtype=np.int64)]
             return [torch.from_numpy(f) for f in block]
-        rows = self.index[np.asarray(indices, dtype=np.int64)]
-        out: list = [None] * len(rows)
-        episodes = self._episodes()
-        for e in np.unique(rows[:, 0]):
-            where = np.nonzero(rows[:, 0] == e)[0]
-            steps = rows[where, 1]
-            uniq, inverse = np.unique(steps, return_inverse=True)
-            block = episodes[self.names[e]]["frames"][uniq]      # h5py wants increasing indices
-            for k, j in enumerate(where):
-                out[j] = torch.from_numpy(block[inverse[k]])
-        return out
+        frames = self._episode_frames()
+        return [torch.from_numpy(frames[e][t]) for e, t in self.index[np.asarray(indices, dtype=np.int64)]]
 
 
 def stack_frames(batch: list) -> torch.Tensor:
-    return torch.stack(batch)
+    # np.stack, not torch.stack: torch's multi-threaded copy of small uint8 tensors took ~250 ms a batch
+    # when the training used every core (OpenMP threads contending), np.stack takes ~0.4 ms.
+    return torch.from_numpy(np.stack([f.numpy() for f in batch]))

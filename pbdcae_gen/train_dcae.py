@@ -2,7 +2,8 @@
 FP and FB variants, same recipe).
 
 Recipe: loss = mean squared error between the decoder's sigmoid output and the
-frame scaled to [0, 1]; Adam (lr 1e-3 by default); latent weights of binarized
+frame scaled to [0, 1]; Adam (lr 1e-3 by default; --lr-schedule cosine decays it
+per step to --lr-min over the run's epochs); latent weights of binarized
 layers clipped to [-1, 1] after each step; batch 32.  An epoch is the training
 split (or --frames-per-epoch frames of it) in an order fixed by (seed, epoch).
 
@@ -33,7 +34,7 @@ from .runlog import EpochLog, check_resume_settings, write_json_atomic
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
-RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "seed", "frames_per_epoch", "world_size", "init_from")
+RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from")
 
 
 @dataclass
@@ -45,6 +46,8 @@ class TrainSettings:
     epochs: int = 10
     batch_size: int = 32
     lr: float = 1e-3
+    lr_schedule: str = "constant"    # or "cosine": lr -> lr_min over all epochs, per step
+    lr_min: float = 0.0
     seed: int = 0
     frames_per_epoch: int = 0        # 0: the whole training split
     val_frames: int = 256            # evenly spaced validation frames for the per-epoch PSNR
@@ -62,6 +65,14 @@ class TrainSettings:
 def epoch_order(seed: int, epoch: int, n: int, frames_per_epoch: int) -> np.ndarray:
     order = np.random.default_rng([seed, epoch, 0xDCAE]).permutation(n)
     return order[:frames_per_epoch] if frames_per_epoch else order
+
+
+def step_lr(s: TrainSettings, global_step: int, total_steps: int) -> float:
+    """The learning rate of a step: a function of the step alone, so --resume continues it exactly."""
+    if s.lr_schedule == "constant":
+        return s.lr
+    t = min(global_step / max(total_steps, 1), 1.0)
+    return s.lr_min + 0.5 * (s.lr - s.lr_min) * (1.0 + math.cos(math.pi * t))
 
 
 def rank_batches(order: np.ndarray, batch_size: int, d: Dist) -> list[np.ndarray]:
@@ -90,11 +101,16 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
         torch.set_num_threads(s.threads)
     if s.epochs < 1 or s.batch_size < 2 or s.lr <= 0:
         raise PbdcaeError("--epochs must be >= 1, --batch-size >= 2 and --lr > 0")
+    if s.lr_schedule not in ("constant", "cosine") or not 0 <= s.lr_min <= s.lr:
+        raise PbdcaeError(f"--lr-schedule must be constant or cosine (got {s.lr_schedule!r}) "
+                          f"and 0 <= --lr-min <= --lr (got {s.lr_min})")
     cfg = preset(s.preset, s.variant)
     ckpt_path = os.path.join(s.output, "model.pt")
     settings = asdict(s)
     if s.resume:
-        check_resume_settings(s.output, settings, RESUME_MUST_MATCH)
+        # a cosine schedule spans the run's epochs: more epochs would bend the part already trained
+        check_resume_settings(s.output, settings,
+                              RESUME_MUST_MATCH + (("epochs",) if s.lr_schedule == "cosine" else ()))
     elif os.path.exists(ckpt_path) and not s.force:
         raise PbdcaeError(f"{ckpt_path}: already exists (use --resume to continue the run or --force to restart)")
 
@@ -149,6 +165,9 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
     t_start = time.time()
     wall_at_start = state["wall_s"]
     summary = {}
+    # Steps of the whole run (every epoch has the same number of batches), for the schedule.
+    total_steps = s.epochs * len(rank_batches(epoch_order(s.seed, 0, len(train_set), s.frames_per_epoch),
+                                              s.batch_size, d))
     from tqdm import tqdm
     while state["epoch"] < s.epochs:
         epoch = state["epoch"]
@@ -163,6 +182,9 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
                    unit="batch", disable=not (s.progress and d.main), leave=False)
         for frames in bar:
             x = frames.to(d.device, non_blocking=True).permute(0, 3, 1, 2).float()
+            lr = step_lr(s, state["global_step"], total_steps)
+            for group in opt.param_groups:
+                group["lr"] = lr
             recon, _ = net(x)
             loss = F.mse_loss(recon, x / 255.0)
             opt.zero_grad(set_to_none=True)
@@ -194,7 +216,7 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
         row = {"epoch": epoch + 1, "global_step": state["global_step"], "frames_seen": state["frames_seen"],
                "train_loss": round(train_loss, 6),
                "train_psnr_db": round(10 * math.log10(1.0 / max(train_loss, 1e-12)), 3),
-               "val_psnr_db": round(val_psnr, 3), "lr": s.lr, "epoch_s": round(epoch_s, 2),
+               "val_psnr_db": round(val_psnr, 3), "lr": step_lr(s, state["global_step"], total_steps), "epoch_s": round(epoch_s, 2),
                "frames_per_s": round(frames_epoch / max(epoch_s, 1e-9), 2), "wall_s": round(state["wall_s"], 1)}
         if log is not None:
             log.row(row)

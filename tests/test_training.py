@@ -42,13 +42,14 @@ def _same(a, b):
     return all(torch.equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("stop_after", [5, 12, 17])      # mid-epoch with a checkpoint, at an epoch end, mid-epoch
-def test_resume_after_a_kill_gives_the_uninterrupted_weights(tiny_demos, tmp_path, stop_after):
-    train(_settings(tiny_demos, tmp_path / "whole"))
-    s = _settings(tiny_demos, tmp_path / "cut", checkpoint_every=4)
+@pytest.mark.parametrize("stop_after,schedule", [(5, "constant"), (12, "constant"), (17, "constant"),
+                                                 (17, "cosine")])  # mid-epoch/checkpoint, epoch end, mid-epoch
+def test_resume_after_a_kill_gives_the_uninterrupted_weights(tiny_demos, tmp_path, stop_after, schedule):
+    train(_settings(tiny_demos, tmp_path / "whole", lr_schedule=schedule))
+    s = _settings(tiny_demos, tmp_path / "cut", checkpoint_every=4, lr_schedule=schedule)
     r = train(s, stop_after_steps=stop_after)                # stops without saving, as a kill would
     assert r == {"stopped_at_step": stop_after}
-    train(_settings(tiny_demos, tmp_path / "cut", checkpoint_every=4, resume=True))
+    train(_settings(tiny_demos, tmp_path / "cut", checkpoint_every=4, resume=True, lr_schedule=schedule))
     assert _same(_weights(tmp_path / "whole"), _weights(tmp_path / "cut"))
     a = (tmp_path / "whole" / "log.csv").read_text().splitlines()
     b = (tmp_path / "cut" / "log.csv").read_text().splitlines()
@@ -64,6 +65,18 @@ def test_resume_with_other_settings_is_refused_and_existing_runs_protected(tiny_
         train(_settings(tiny_demos, tmp_path / "r"))
     more = train(_settings(tiny_demos, tmp_path / "r", epochs=2, resume=True))   # more epochs: allowed
     assert more["epoch"] == 2
+    train(_settings(tiny_demos, tmp_path / "c", epochs=1, lr_schedule="cosine", lr_min=1e-5))
+    with pytest.raises(PbdcaeError, match="'epochs' was 1, this run asks for 2"):    # would bend the schedule
+        train(_settings(tiny_demos, tmp_path / "c", epochs=2, lr_schedule="cosine", lr_min=1e-5, resume=True))
+
+
+def test_cosine_schedule_runs_from_lr_to_lr_min():
+    from pbdcae_gen.train_dcae import step_lr
+    s = TrainSettings(data="", output="", lr=1e-3, lr_schedule="cosine", lr_min=1e-5)
+    lrs = [step_lr(s, k, 100) for k in range(101)]
+    assert lrs[0] == pytest.approx(1e-3) and lrs[50] == pytest.approx(0.5 * (1e-3 + 1e-5))
+    assert lrs[100] == pytest.approx(1e-5) and all(a >= b for a, b in zip(lrs, lrs[1:]))
+    assert step_lr(TrainSettings(data="", output="", lr=2e-3), 77, 100) == 2e-3
 
 
 def test_a_kill_during_checkpointing_keeps_the_last_checkpoint(tiny_demos, tmp_path, monkeypatch):
