@@ -54,11 +54,15 @@ class MotionLSTM(nn.Module):
 
     def step(self, x: torch.Tensor, state):
         """One time step: (B, dim), state -> prediction (B, dim), new state [(h, c) per layer, each (1, B, H)]."""
-        new, inp = [], x[:, None]
-        for lstm, hc in zip(self.lstms, state):
-            inp, hc = lstm(inp, hc)
-            new.append(hc)
-        return self.fc(inp[:, 0]), new
+        # torch.lstm_cell on the nn.LSTM's own parameters: the same gates (i, f, g, o) as the fused pass,
+        # without nn.LSTM's per-call overhead, which made the closed-loop recursion 2.5x slower
+        new, inp = [], x
+        for lstm, (h, c) in zip(self.lstms, state):
+            h, c = torch.lstm_cell(inp, (h[0], c[0]), lstm.weight_ih_l0, lstm.weight_hh_l0,
+                                   lstm.bias_ih_l0, lstm.bias_hh_l0)
+            new.append((h[None], c[None]))
+            inp = h
+        return self.fc(inp), new
 
     def sequence(self, x: torch.Tensor):
         """Teacher-forced pass over (B, T, dim) from the zero state: predictions (B, T, dim)

@@ -12,6 +12,9 @@ Conventions that the exported hardware relies on (docs/architecture.md):
 * padding: conv1 pads with pixel 0 (zero padding); binary convolutions pad
   with -1, which the hardware stores as bit 0.  The fp encoder pads with 0.
 * flatten before FC1 in (row, col, channel) order, the order pixels stream in.
+* memory layout: feature maps are computed channels-last (NHWC), the layout the
+  hardware streams; on the CPU, torch's max-pool is ~5x and its convolutions
+  ~1.4x faster that way.  Binary sums are exact integers in any layout.
 * FC2 (the feature layer) has binary weights on binary input and yields
   integers; its batch norm is the 'host affine' (features = scale * a + shift)
   that runs on the ARM, not in the fabric.
@@ -159,6 +162,7 @@ class PBDCAE(nn.Module):
         With taps, records every layer boundary: conv{i} (before its pool),
         pool{i}, fc{i} and, for the feature layer, its integers.
         """
+        x = x.contiguous(memory_format=torch.channels_last)
         for i, conv in enumerate(self.convs, 1):
             x = conv(x, taps, f"conv{i}")
             if taps is not None:
@@ -175,6 +179,7 @@ class PBDCAE(nn.Module):
     def feature_accumulator(self, x: torch.Tensor) -> torch.Tensor:
         """The feature layer's accumulator (before the host affine): the integers the
         FPGA outputs for a binary encoder, as float values.  Call in eval mode."""
+        x = x.contiguous(memory_format=torch.channels_last)
         for conv in self.convs:
             x = conv(x)
         x = x.permute(0, 2, 3, 1).reshape(x.shape[0], -1)
