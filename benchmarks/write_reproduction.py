@@ -1,10 +1,11 @@
 """Writes docs/reproduction.json and the figures table of docs/reproduction.md from a
 reproduction run's outputs (run folders, eval outputs, rollouts).
 
-    python benchmarks/write_reproduction.py --root /path/to/repro --epoch 5
+    python benchmarks/write_reproduction.py --root /path/to/repro [--phases ...] [--eval eval]
+        [--lstm 'runs/{v}-lstm'] [--rollouts rollouts]
 
-Expects under ROOT: demos.h5, runs/{fp,fb,pb}/ (DCAE), eval/psnr.json,
-runs/{fp,fb,pb}-lstm/, eval/lstm.json, rollouts/{fp,pb}/rollouts.json.
+Expects under ROOT: demos.h5, the DCAE phase folders, EVAL/psnr.json, the LSTM
+run folders, EVAL/lstm.json, ROLLOUTS/{fp,pb}/rollouts.json.
 Everything it writes is read from those files; nothing is typed in by hand.
 """
 from __future__ import annotations
@@ -26,6 +27,11 @@ def read_log(path):
         return list(csv.DictReader(f))
 
 
+def _under(path: str, root: str) -> str:
+    """A run's path relative to ROOT (run.json keeps it as typed, relative to where the run started)."""
+    return os.path.relpath(path, root) if os.path.isabs(path) else path
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -44,6 +50,9 @@ def main():
     ap.add_argument("--phases", default="runs/{v}:3,runs/{v}-ft:1",
                     help="DCAE training phases, folder pattern:epochs each, in order (the last phase's "
                          "epoch snapshot is the evaluated model)")
+    ap.add_argument("--eval", default="eval", help="folder of psnr.json and lstm.json under ROOT")
+    ap.add_argument("--lstm", default="runs/{v}-lstm", help="LSTM run folder pattern under ROOT")
+    ap.add_argument("--rollouts", default="rollouts", help="rollout folder under ROOT")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "reproduction.json"))
     a = ap.parse_args()
     root = a.root
@@ -52,45 +61,52 @@ def main():
         val_steps = sum(e.length for e in d.episodes if e.split == "val")
         episodes = len(d.episodes)
     phases = [(p.split(":")[0], int(p.split(":")[1])) for p in a.phases.split(",")]
-    frames_seen, wall, first = {}, {}, None
+    frames_seen, wall, first, phase_settings = {}, {}, None, []
     for v in ("fp", "fb", "pb"):
         frames_seen[v], wall[v] = 0, 0.0
         for pattern, ep in phases:
             folder = os.path.join(root, pattern.format(v=v))
             run = json.load(open(os.path.join(folder, "run.json")))
             first = first or run
+            if v == "pb":
+                phase_settings.append({"folder": pattern, "epochs": ep, "lr": run["lr"],
+                                       "lr_schedule": run.get("lr_schedule", "constant"),
+                                       "lr_min": run.get("lr_min", 0.0),
+                                       "frames_per_epoch": run["frames_per_epoch"],
+                                       "init_from": _under(run.get("init_from", ""), root)})
             row = next(r for r in read_log(os.path.join(folder, "log.csv")) if int(r["epoch"]) == ep)
             frames_seen[v] += int(row["frames_seen"])
             wall[v] += float(row["wall_s"])
-    psnr = json.load(open(os.path.join(root, "eval", "psnr.json")))["models"]
+    psnr = json.load(open(os.path.join(root, a.eval, "psnr.json")))["models"]
     out = {
         "preset": first["preset"], "episodes": episodes, "train_steps": train_steps, "val_steps": val_steps,
         "epochs": sum(ep for _, ep in phases), "frames_per_epoch": first["frames_per_epoch"],
         "batch_size": first["batch_size"], "lr": first["lr"], "frames_seen": frames_seen["pb"],
-        "phases": [{"folder": pat, "epochs": ep} for pat, ep in phases],
+        "phases": phase_settings,
         "wall_s": {v: round(w, 1) for v, w in wall.items()}, "device": "cpu",
         "machine": machine(),
         "psnr_db": {v: psnr[v]["psnr_db"] for v in ("fp", "fb", "pb")},
         "psnr_frames": psnr["pb"]["frames"],
         "paper_psnr_db": {"fp": 21.85, "fb": 7.164, "pb": 20.78},
     }
-    lstm_path = os.path.join(root, "eval", "lstm.json")
+    lstm_path = os.path.join(root, a.eval, "lstm.json")
     if os.path.isfile(lstm_path):
         lj = json.load(open(lstm_path))["models"]
         out["joint_err_deg"] = {v: lj[v]["joint_rmse_deg"] for v in ("fp", "fb", "pb") if v in lj}
         out["joint_err_metric"] = "RMS over 12 joints and all steps of the multi-step prediction from t=1, degrees"
         out["paper_joint_err_deg"] = {"fp": 2.98, "fb": 6.32, "pb": 3.43}
-        lstm_runs = {v: json.load(open(os.path.join(root, "runs", f"{v}-lstm", "run.json")))
-                     for v in ("fp", "fb", "pb") if os.path.isdir(os.path.join(root, "runs", f"{v}-lstm"))}
+        lstm_dir = {v: os.path.join(root, a.lstm.format(v=v)) for v in ("fp", "fb", "pb")}
+        lstm_runs = {v: json.load(open(os.path.join(lstm_dir[v], "run.json")))
+                     for v in ("fp", "fb", "pb") if os.path.isdir(lstm_dir[v])}
         if lstm_runs:
             r = next(iter(lstm_runs.values()))
             v0 = next(iter(lstm_runs))
-            last = read_log(os.path.join(root, "runs", f"{v0}-lstm", "log.csv"))[-1]   # run.json keeps the first --epochs
+            last = read_log(os.path.join(lstm_dir[v0], "log.csv"))[-1]   # run.json keeps the first --epochs
             out["lstm_budget"] = {"epochs": int(last["epoch"]), "steps": int(last["global_step"]), "batch_size": r["batch_size"], "lr": r["lr"],
                                   "alpha": r["alpha"], "beta": r["beta"], "gamma": r["gamma"]}
     succ = {}
     for v in ("fp", "pb"):
-        p = os.path.join(root, "rollouts", v, "rollouts.json")
+        p = os.path.join(root, a.rollouts, v, "rollouts.json")
         if os.path.isfile(p):
             rj = json.load(open(p))
             succ[v] = rj["success_rate"]
