@@ -41,13 +41,24 @@ def binary_weight(module: nn.Module) -> torch.Tensor:
     return module._sign_cache
 
 
+def latent_init_bound(fan_in: int) -> float:
+    """Weights start uniform in +-1/sqrt(fan_in), float and binary latent weights alike.
+
+    Adam moves a weight by about lr per step whatever its size, so the scale of
+    the start decides how fast a layer can learn: started in [-1, 1], 2,500 steps
+    at lr 1e-3 flipped only 2-4 % of a binary encoder's signs (and changed the
+    float convolutions by ~6 %); from +-1/sqrt(fan_in) a sign flips after tens of steps.
+    Binary layers only see sign(w), and the batch norms absorb the float layers' scale."""
+    return fan_in ** -0.5
+
+
 class EncoderConv(nn.Module):
     """3x3 'same' conv (no bias) -> BN -> sign (or ReLU) -> 3x3/2 max-pool."""
 
     def __init__(self, cin: int, cout: int, binary: bool, first: bool):
         super().__init__()
         self.binary, self.first = binary, first
-        self.weight = nn.Parameter(torch.empty(cout, cin, 3, 3).uniform_(-1, 1))
+        self.weight = nn.Parameter(torch.empty(cout, cin, 3, 3).uniform_(-1, 1) * latent_init_bound(cin * 9))
         self.bn = nn.BatchNorm2d(cout)
 
     def accumulate(self, x: torch.Tensor) -> torch.Tensor:
@@ -72,8 +83,7 @@ class EncoderDense(nn.Module):
     def __init__(self, nin: int, nout: int, binary: bool, feature_layer: bool):
         super().__init__()
         self.binary, self.feature_layer = binary, feature_layer
-        bound = 1.0 if binary else nin ** -0.5
-        self.weight = nn.Parameter(torch.empty(nout, nin).uniform_(-bound, bound))
+        self.weight = nn.Parameter(torch.empty(nout, nin).uniform_(-1, 1) * latent_init_bound(nin))
         self.bn = nn.BatchNorm1d(nout)
 
     def accumulate(self, x):
