@@ -140,3 +140,20 @@ def test_tiny_path_end_to_end(tiny_demos, tmp_path, capsys):
     capsys.readouterr()
     assert main(["csim", str(tmp_path / "hls"), "--frames", "4"]) == 0
     assert "bit-exact at every layer boundary" in capsys.readouterr().out
+
+
+def test_binary_encoder_signs_move_in_a_short_training(tiny_demos, tmp_path):
+    """Latent weights start within +-1/sqrt(fan_in), small enough for Adam steps to flip signs
+    early (started in [-1, 1], whole layers kept every sign through such a run)."""
+    from pbdcae_gen.config import preset
+    from pbdcae_gen.model import PBDCAE
+    torch.manual_seed(3)
+    start = PBDCAE(preset("tiny", "pb"))
+    layers = [*start.convs, *start.fcs]
+    for m in layers:
+        fan_in = m.weight[0].numel()
+        assert m.weight.abs().max() <= fan_in ** -0.5
+    train(_settings(tiny_demos, tmp_path / "r"))                 # 24 steps, seed 3: starts from `start`
+    trained, _ = load_checkpoint(str(tmp_path / "r"))
+    for a, b in zip(layers, [*trained.convs, *trained.fcs]):
+        assert (torch.sign(a.weight) != torch.sign(b.weight)).any()
