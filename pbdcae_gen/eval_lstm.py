@@ -6,6 +6,12 @@ the root mean square difference (degrees) between predicted and recorded joint
 angles over the 12 joints and all predicted steps of all validation episodes
 (the paper calls its figure a mean square error in degrees; an RMS in degrees
 is the reading that has that unit).  Also: mean absolute error and gripper RMS.
+Two baselines that need no model put the figures in context: the training
+split's mean posture held constant, and its mean trajectory (the time-indexed
+mean of the training episodes, each held at its last step once it ends), both
+scored the same way.  A multi-step prediction that learned nothing from the
+first frame lands near the first; one that only learned the timing of the task,
+near the second.
 Writes lstm.json and joints.png (predicted vs recorded, one validation episode).
 """
 from __future__ import annotations
@@ -15,11 +21,28 @@ import os
 
 import numpy as np
 
+from .dataset import DemoFile
 from .lstm_checkpoint import load_lstm
 from .runlog import write_json_atomic
 from .show import save_figure_atomic
 from .synth.kinematics import JOINT_NAMES
 from .train_lstm import joint_slice, load_sequences, multi_step_joint_rmse
+
+
+def baselines(data: str) -> dict:
+    """RMSE (deg) on the validation episodes' steps 2..N of the two model-free predictions."""
+    with DemoFile(data) as demos:
+        train = [demos.joints[n].astype(np.float64) for n in demos.names("train")]
+        val = [demos.joints[n].astype(np.float64) for n in demos.names("val")]
+    t_max = max(len(j) for j in train + val)
+    held = np.stack([np.concatenate([j, np.repeat(j[-1:], t_max - len(j), 0)]) for j in train])
+    predictions = {"mean_posture": lambda n: np.broadcast_to(np.concatenate(train).mean(0), (n, 12)),
+                   "mean_trajectory": lambda n: held.mean(0)[:n]}
+    out = {}
+    for name, predict in predictions.items():
+        err = np.concatenate([(predict(len(j))[1:] - j[1:]).ravel() for j in val])
+        out[name] = round(float(np.sqrt(np.mean(err ** 2))), 4)
+    return out
 
 
 def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, progress: bool = True) -> dict:
@@ -47,7 +70,7 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
         recorded = (names[k], val[k][:, js])
     out = {"data": os.path.abspath(data), "split": "val",
            "metric": "multi-step prediction from t=1, RMS joint error in degrees over 12 joints and all steps",
-           "models": results}
+           "models": results, "baselines_joint_rmse_deg": baselines(data)}
     os.makedirs(output, exist_ok=True)
     write_json_atomic(os.path.join(output, "lstm.json"), out, sort_keys=False)
     _figure(recorded, curves, os.path.join(output, "joints.png"))
@@ -55,6 +78,9 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
     print(f"  {'model':<8} {'RMSE (deg)':>11} {'MAE (deg)':>10} {'gripper RMSE':>13}")
     for key, r in results.items():
         print(f"  {key:<8} {r['joint_rmse_deg']:>11.3f} {r['joint_mae_deg']:>10.3f} {r['gripper_rmse']:>13.3f}")
+    b = out["baselines_joint_rmse_deg"]
+    print(f"  baselines without a model (RMSE, deg): training mean posture {b['mean_posture']:.3f}, "
+          f"training mean trajectory {b['mean_trajectory']:.3f}")
     print(f"wrote {os.path.join(output, 'lstm.json')} and {os.path.join(output, 'joints.png')}")
     return out
 

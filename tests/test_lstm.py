@@ -164,6 +164,7 @@ def test_tiny_policy_path_end_to_end(tiny_runs, capsys):
                  "-o", str(root / "eval"), "--quiet"]) == 0
     res = json.loads((root / "eval" / "lstm.json").read_text())
     assert list(res["models"]) == ["fp", "pb"] and all(m["joint_rmse_deg"] > 0 for m in res["models"].values())
+    assert set(res["baselines_joint_rmse_deg"]) == {"mean_posture", "mean_trajectory"}
     assert (root / "eval" / "joints.png").is_file()
     outs = {}
     for backend in ("torch", "golden", "csim"):
@@ -220,3 +221,17 @@ def test_policy_bad_input(tiny_runs, capsys):
     assert "host/lstm.npz missing" in err and len(err.strip().splitlines()) == 1
     with pytest.raises(LstmFileError, match="field 'fc_w' missing"):
         LstmRuntime({"norm_mean": np.zeros(3), "norm_std": np.ones(3)})
+
+
+def test_eval_baselines_against_a_hand_computed_case(tmp_path):
+    """Train: joints 0 for 3 steps and 2 for 5 steps (held at 2 after it ends).  Val: 4 steps of 1.
+    Mean posture = (0*3 + 2*5)/8 = 1.25 -> RMSE 0.25; mean trajectory steps 2..4 = (0+2)/2 = 1 -> RMSE 0."""
+    from pbdcae_gen.dataset import DemoWriter
+    from pbdcae_gen.eval_lstm import baselines
+    path = tmp_path / "d.h5"
+    with DemoWriter(str(path), 4, 4) as w:
+        for name, value, n, split in (("a", 0.0, 3, "train"), ("b", 2.0, 5, "train"), ("c", 1.0, 4, "val")):
+            w.add_episode(name, np.zeros((n, 4, 4, 3), np.uint8), np.full((n, 12), value), np.zeros(n),
+                          rate_hz=10, source="test", robot="test", split=split)
+    b = baselines(str(path))
+    assert b["mean_posture"] == pytest.approx(0.25) and b["mean_trajectory"] == pytest.approx(0.0)
