@@ -190,7 +190,16 @@ class DemoFile:
         raise PbdcaeError(f"{self.path}: no episode {key!r}")
 
     def frames(self, name: str, index=slice(None)) -> np.ndarray:
-        return self.file["episodes"][name]["frames"][index]
+        """Frames of one episode by int, slice or list of steps."""
+        ds = self.file["episodes"][name]["frames"]
+        if isinstance(index, (int, np.integer, slice)):
+            return ds[index]
+        # a list: one chunk read per frame; h5py's fancy indexing is ~100x slower on chunked data
+        steps = [int(t) for t in index]
+        out = np.empty((len(steps), *ds.shape[1:]), ds.dtype)
+        for k, t in enumerate(steps):
+            out[k] = ds[t]
+        return out
 
     def close(self) -> None:
         self.file.close()
