@@ -95,6 +95,9 @@ def main():
         out["joint_err_deg"] = {v: lj[v]["joint_rmse_deg"] for v in ("fp", "fb", "pb") if v in lj}
         out["joint_err_metric"] = "RMS over 12 joints and all steps of the multi-step prediction from t=1, degrees"
         out["paper_joint_err_deg"] = {"fp": 2.98, "fb": 6.32, "pb": 3.43}
+        baselines = json.load(open(lstm_path)).get("baselines_joint_rmse_deg")
+        if baselines:
+            out["baseline_joint_err_deg"] = baselines
         lstm_dir = {v: os.path.join(root, a.lstm.format(v=v)) for v in ("fp", "fb", "pb")}
         lstm_runs = {v: json.load(open(os.path.join(lstm_dir[v], "run.json")))
                      for v in ("fp", "fb", "pb") if os.path.isdir(lstm_dir[v])}
