@@ -1,8 +1,10 @@
 """Writes docs/reproduction.json and the figures table of docs/reproduction.md from a
 reproduction run's outputs (run folders, eval outputs, rollouts).
 
-    python benchmarks/write_reproduction.py --root /path/to/repro [--phases ...] [--eval eval]
-        [--lstm 'runs/{v}-lstm'] [--rollouts rollouts]
+    python benchmarks/write_reproduction.py --root /path/to/repro [--phases 'runs6/{v}:3'] [--eval eval6]
+        [--lstm 'runs6/{v}-lstm'] [--rollouts rollouts6]
+
+(the defaults are the layout of the commands in docs/reproduction.md)
 
 Expects under ROOT: demos.h5, the DCAE phase folders, EVAL/psnr.json, the LSTM
 run folders, EVAL/lstm.json, ROLLOUTS/{fp,pb}/rollouts.json.
@@ -47,12 +49,12 @@ def machine() -> str:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--root", required=True)
-    ap.add_argument("--phases", default="runs/{v}:3,runs/{v}-ft:1",
+    ap.add_argument("--phases", default="runs6/{v}:3",
                     help="DCAE training phases, folder pattern:epochs each, in order (the last phase's "
                          "epoch snapshot is the evaluated model)")
-    ap.add_argument("--eval", default="eval", help="folder of psnr.json and lstm.json under ROOT")
-    ap.add_argument("--lstm", default="runs/{v}-lstm", help="LSTM run folder pattern under ROOT")
-    ap.add_argument("--rollouts", default="rollouts", help="rollout folder under ROOT")
+    ap.add_argument("--eval", default="eval6", help="folder of psnr.json and lstm.json under ROOT")
+    ap.add_argument("--lstm", default="runs6/{v}-lstm", help="LSTM run folder pattern under ROOT")
+    ap.add_argument("--rollouts", default="rollouts6", help="rollout folder under ROOT")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "reproduction.json"))
     a = ap.parse_args()
     root = a.root

@@ -277,3 +277,26 @@ def test_loader_streams_and_caches_the_same_frames(tmp_path):
         assert np.array_equal(a.numpy(), b.numpy())
     with DemoFile(str(path)) as d:
         assert np.array_equal(disk[0].numpy(), d.frames(d.names("train")[0], 0))
+
+
+def test_preprocessing_crops_the_centre_and_filters_like_pillow():
+    """to_model_input uses torch's antialiased bilinear; Pillow's BILINEAR is the reference filter.
+    Different code, so agreement is checked to a small average, not bit for bit."""
+    rng = np.random.default_rng(7)
+    raw = rng.integers(0, 256, size=(480, 640, 3), dtype=np.uint8)
+    raw[:, :80] = 0                                  # columns the centre crop must drop
+    raw[:, 560:] = 255
+    ours = to_model_input(raw, 142, 142)
+    pillow = np.asarray(Image.fromarray(raw[:, 80:560]).resize((142, 142), Image.BILINEAR))
+    diff = np.abs(ours.astype(int) - pillow)
+    assert ours.shape == (142, 142, 3) and ours.dtype == np.uint8
+    assert diff.mean() < 0.2 and diff.max() <= 16
+    # BGR views (negative strides), read-only arrays and PIL images take the same path
+    assert np.array_equal(to_model_input(np.ascontiguousarray(raw[:, :, ::-1]), 142, 142),
+                          to_model_input(raw[:, :, ::-1], 142, 142))
+    frozen = raw.copy()
+    frozen.flags.writeable = False
+    assert np.array_equal(to_model_input(frozen, 142, 142), ours)
+    assert np.array_equal(to_model_input(Image.fromarray(raw), 142, 142), ours)
+    # noise averaged over ~3.4x3.4 pixels: a low-pass filter shrinks its spread, plain sampling would not
+    assert ours.astype(float).std() < 0.6 * raw[:, 80:560].astype(float).std()
