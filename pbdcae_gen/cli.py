@@ -230,8 +230,9 @@ def cmd_eval_dcae(args) -> None:
 def cmd_train_lstm(args) -> None:
     from .train_lstm import LstmSettings, train_lstm
     s = LstmSettings(encoder=args.encoder, data=args.data, output=args.output, epochs=args.epochs,
-                     batch_size=args.batch_size, lr=args.lr, alpha=args.alpha, beta=args.beta, gamma=args.gamma,
-                     seed=args.seed, clip=args.clip, val_every=args.val_every, device=args.device,
+                     batch_size=args.batch_size, lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
+                     alpha=args.alpha, beta=args.beta, gamma=args.gamma, seed=args.seed, clip=args.clip,
+                     init=args.init, joint_norm=args.joint_norm, val_every=args.val_every, device=args.device,
                      threads=args.threads, resume=args.resume, force=args.force, progress=not args.quiet)
     r = train_lstm(s)
     print(f"{args.output}: {r.get('epoch', 0)} epoch(s), loss {r.get('loss', float('nan')):.5f}, "
@@ -390,6 +391,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=float, default=0.1, help="weight of the internal-state loss Lh")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--clip", type=float, default=1.0, help="gradient norm clip")
+    p.add_argument("--lr-schedule", choices=("constant", "cosine"), default="constant",
+                   help="cosine: from --lr down to --lr-min over all epochs")
+    p.add_argument("--lr-min", type=float, default=0.0)
+    p.add_argument("--init", choices=("chrono", "torch"), default="chrono",
+                   help="LSTM gate biases: chrono (memory time scales up to the episode length) or torch's default")
+    p.add_argument("--joint-norm", choices=("pooled", "per-joint"), default="pooled",
+                   help="one std for all 12 joints (loss in degrees) or one per joint")
     p.add_argument("--val-every", type=int, default=10, help="multi-step validation every N epochs")
     p.add_argument("--device", default="auto")
     p.add_argument("--threads", type=int, default=0)

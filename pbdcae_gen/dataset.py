@@ -189,6 +189,11 @@ class DemoFile:
                 return e
         raise PbdcaeError(f"{self.path}: no episode {key!r}")
 
+    def attrs(self, name: str) -> dict:
+        """The episode group's attributes (rate_hz, source, split and the free-form extras)."""
+        return {k: (v.decode() if isinstance(v, bytes) else v)
+                for k, v in self.file["episodes"][name].attrs.items()}
+
     def frames(self, name: str, index=slice(None)) -> np.ndarray:
         """Frames of one episode by int, slice or list of steps."""
         ds = self.file["episodes"][name]["frames"]

@@ -11,7 +11,9 @@ split's mean posture held constant, and its mean trajectory (the time-indexed
 mean of the training episodes, each held at its last step once it ends), both
 scored the same way.  A multi-step prediction that learned nothing from the
 first frame lands near the first; one that only learned the timing of the task,
-near the second.
+near the second.  On synthetic demonstrations a third figure estimates the
+floor: the error of the best possible prediction from t=1, which knows the
+scene but not the operator's later random timing (synth.floor).
 Writes lstm.json and joints.png (predicted vs recorded, one validation episode).
 """
 from __future__ import annotations
@@ -28,12 +30,16 @@ from .show import save_figure_atomic
 from .synth.kinematics import JOINT_NAMES
 from .train_lstm import joint_slice, load_sequences, multi_step_joint_rmse
 
+FLOOR_REALIZATIONS = 32         # script draws per validation scene for the floor estimate
 
-def baselines(data: str) -> dict:
-    """RMSE (deg) on the validation episodes' steps 2..N of the two model-free predictions."""
+
+def baselines(data: str, floor_realizations: int = FLOOR_REALIZATIONS) -> dict:
+    """RMSE (deg) on the validation episodes' steps 2..N of the two model-free predictions,
+    and, for synthetic demonstrations, the estimated floor (synth.floor)."""
     with DemoFile(data) as demos:
         train = [demos.joints[n].astype(np.float64) for n in demos.names("train")]
         val = [demos.joints[n].astype(np.float64) for n in demos.names("val")]
+        val_attrs = [demos.attrs(n) for n in demos.names("val")]
     t_max = max(len(j) for j in train + val)
     held = np.stack([np.concatenate([j, np.repeat(j[-1:], t_max - len(j), 0)]) for j in train])
     predictions = {"mean_posture": lambda n: np.broadcast_to(np.concatenate(train).mean(0), (n, 12)),
@@ -42,7 +48,28 @@ def baselines(data: str) -> dict:
     for name, predict in predictions.items():
         err = np.concatenate([(predict(len(j))[1:] - j[1:]).ravel() for j in val])
         out[name] = round(float(np.sqrt(np.mean(err ** 2))), 4)
+    if floor_realizations:
+        floor = scripted_floor(val_attrs, val, floor_realizations)
+        if floor is not None:
+            out["scene_floor_estimate"] = round(floor, 4)
     return out
+
+
+def scripted_floor(attrs: list[dict], joints: list[np.ndarray], realizations: int) -> float | None:
+    """RMSE floor (deg) over the episodes, or None unless every one is a synthetic episode
+    that its seed regenerates exactly."""
+    from .synth.floor import reproduces, scene_floor_sq
+    from .synth.script import NOMINAL_LENGTH
+    sq, count = 0.0, 0
+    for a, j in zip(attrs, joints):
+        if a.get("source") != "synthetic" or "seed" not in a:
+            return None
+        seed, length = int(a["seed"]), int(a.get("script_length", NOMINAL_LENGTH))
+        if not reproduces(seed, length, j.astype(np.float32)):
+            return None
+        s, c = scene_floor_sq(seed, length, realizations)
+        sq, count = sq + s, count + c
+    return math.sqrt(sq / count) if count else None
 
 
 def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, progress: bool = True) -> dict:
@@ -81,6 +108,9 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
     b = out["baselines_joint_rmse_deg"]
     print(f"  baselines without a model (RMSE, deg): training mean posture {b['mean_posture']:.3f}, "
           f"training mean trajectory {b['mean_trajectory']:.3f}")
+    if "scene_floor_estimate" in b:
+        print(f"  floor for any prediction from t=1 on these synthetic scenes (estimate, RMSE, deg): "
+              f"{b['scene_floor_estimate']:.3f}")
     print(f"wrote {os.path.join(output, 'lstm.json')} and {os.path.join(output, 'joints.png')}")
     return out
 

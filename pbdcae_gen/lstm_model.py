@@ -3,7 +3,11 @@
 
 x_t = [image features (64), joint angles (12, degrees), gripper (1)], normalized
 per dimension: z = (x - mean) / std with mean and std over the training split
-(std floored at STD_FLOOR so that constant dimensions stay finite).  The model
+(std floored at STD_FLOOR so that constant dimensions stay finite).  By default
+the 12 joints share one std (train lstm --joint-norm pooled): the multi-step
+test scores joints in degrees, and a per-joint std would give the wrist rolls
+(0.25 deg spread, mostly the operator's noise) and the drifting left arm
+(~2 deg) the same weight in the loss as the right shoulder (16-30 deg).  The model
 works in normalized units and predicts z_{t+1} from z_t and its state; the
 normalization is saved with the model and applied by every runtime.
 """
@@ -24,9 +28,14 @@ class Normalizer:
     std: np.ndarray        # (D,) float32
 
     @classmethod
-    def fit(cls, sequences: list[np.ndarray]) -> "Normalizer":
+    def fit(cls, sequences: list[np.ndarray], pooled: tuple[slice, ...] = ()) -> "Normalizer":
+        """Per-dimension mean and std over all steps; each slice in `pooled` shares one std
+        (the RMS of its dimensions' stds), so that within it the loss weighs raw units alike."""
         allx = np.concatenate(sequences).astype(np.float64)
-        return cls(allx.mean(0).astype(np.float32), np.maximum(allx.std(0), STD_FLOOR).astype(np.float32))
+        std = allx.std(0)
+        for sl in pooled:
+            std[sl] = np.sqrt(np.mean(std[sl] ** 2))
+        return cls(allx.mean(0).astype(np.float32), np.maximum(std, STD_FLOOR).astype(np.float32))
 
     def encode(self, x):
         return (x - self.mean) / self.std
@@ -72,6 +81,29 @@ class MotionLSTM(nn.Module):
             inp, _ = lstm(inp)
             hidden.append(inp)
         return self.fc(inp), torch.cat(hidden, dim=2)
+
+
+def chrono_init_(model: MotionLSTM, t_max: int) -> None:
+    """Chrono initialization (Tallec & Ollivier, "Can recurrent neural networks warp time?",
+    ICLR 2018): forget-gate biases b_f = log(u), u ~ U(1, t_max - 1), input-gate biases -b_f,
+    so that the cells start with memory time scales spread up to ~t_max steps.
+
+    Why: the multi-step test starts every episode from the zero state and the same home
+    posture; after t=1 the closed loop must keep the task's timing in its cells for ~440
+    steps.  With torch's default biases (forget gate ~0.5, a memory of a few steps) the
+    closed loop of our runs settled on a fixed posture after the first reach (joint RMSE no
+    better than a constant posture after 2,660 steps); with chrono biases it followed the
+    task's phases within 200 steps.  Uses torch's global generator (seeded by the caller)."""
+    if t_max < 3:
+        raise ValueError(f"chrono init needs t_max >= 3, got {t_max}")
+    with torch.no_grad():
+        for lstm in model.lstms:
+            h = lstm.hidden_size
+            b_f = torch.log(1 + torch.rand(h) * (t_max - 2))
+            # torch's gate order is (input, forget, cell, output); the two bias vectors add
+            lstm.bias_ih_l0[:h] = -b_f
+            lstm.bias_ih_l0[h:2 * h] = b_f
+            lstm.bias_hh_l0[:2 * h] = 0
 
 
 def state_vector(state) -> torch.Tensor:

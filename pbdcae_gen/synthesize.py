@@ -28,7 +28,7 @@ def synthesize(path: str, episodes: int, seed: int, height: int = 142, width: in
             ep = synthesize_episode(height, width, s, length)
             w.add_episode(f"ep{i:04d}", ep["frames"], ep["joints"], ep["gripper"], rate_hz=RATE_HZ,
                           source="synthetic", robot="pbdcae-synth (Nextage-Open-like, 2x6 DoF)",
-                          split="val" if i % 3 == 2 else "train", seed=s,
+                          split="val" if i % 3 == 2 else "train", seed=s, script_length=length,
                           fold_success=bool(ep["towel"]["success"]),
                           fold_error_m=float(ep["towel"]["fold_error_m"]))
             frames += len(ep["frames"])

@@ -4,7 +4,10 @@ Data: per episode the visuo-motor sequence x_t = [features_t, joints_t, gripper_
 (features from features.extract: torch integers checked against golden, host
 affine), normalized (lstm_model.Normalizer, fit on the training split).
 Batches are whole episodes, padded at the end and masked.  Loss: the paper's
-alpha*Lm + beta*Ls + gamma*Lh (lstm_losses).  Adam, gradient norm clipped.
+alpha*Lm + beta*Ls + gamma*Lh (lstm_losses).  Adam, gradient norm clipped,
+constant or cosine learning rate.  The gate biases start from the chrono
+initialization (lstm_model.chrono_init_) with t_max the longest training
+episode: without it the closed loop did not learn the task's timing.
 Same hygiene as the DCAE: fixed seeds, episode order a function of (seed,
 epoch), one atomic checkpoint per epoch with the optimizer, exact --resume,
 log.csv, TensorBoard, tqdm.
@@ -26,12 +29,16 @@ from .errors import PbdcaeError
 from .features import extract, model_hash
 from .lstm_checkpoint import load_lstm, save_lstm
 from .lstm_losses import paper_losses
-from .lstm_model import MotionLSTM, Normalizer
+from .lstm_model import MotionLSTM, Normalizer, chrono_init_
 from .runlog import EpochLog, check_resume_settings, write_json_atomic
+from .train_dcae import step_lr
 
 LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "val_joint_rmse_deg",
-              "epoch_s", "wall_s"]
-RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "alpha", "beta", "gamma", "seed", "hidden", "layers", "clip")
+              "lr", "epoch_s", "wall_s"]
+RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "alpha", "beta", "gamma", "seed",
+                     "hidden", "layers", "clip", "init", "joint_norm")
+INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm_model.chrono_init_) or torch's default
+JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm_model.Normalizer)
 
 
 @dataclass
@@ -42,6 +49,8 @@ class LstmSettings:
     epochs: int = 300
     batch_size: int = 16
     lr: float = 1e-3
+    lr_schedule: str = "constant"    # or "cosine": lr -> lr_min over all epochs, per step
+    lr_min: float = 0.0
     alpha: float = 0.1
     beta: float = 1.0
     gamma: float = 0.1
@@ -49,6 +58,8 @@ class LstmSettings:
     hidden: int = 100
     layers: int = 2
     clip: float = 1.0
+    init: str = "chrono"
+    joint_norm: str = "pooled"
     val_every: int = 10
     device: str = "auto"
     threads: int = 0
@@ -126,23 +137,33 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
         torch.set_num_threads(s.threads)
     if s.epochs < 1 or s.batch_size < 1 or s.lr <= 0:
         raise PbdcaeError("--epochs and --batch-size must be >= 1 and --lr > 0")
+    if s.lr_schedule not in ("constant", "cosine") or not 0 <= s.lr_min <= s.lr:
+        raise PbdcaeError(f"--lr-schedule must be constant or cosine (got {s.lr_schedule!r}) "
+                          f"and 0 <= --lr-min <= --lr (got {s.lr_min})")
+    if s.init not in INITS or s.joint_norm not in JOINT_NORMS:
+        raise PbdcaeError(f"--init must be one of {INITS} (got {s.init!r}), "
+                          f"--joint-norm one of {JOINT_NORMS} (got {s.joint_norm!r})")
     device = pick_device(s.device)
     s.encoder = os.path.abspath(resolve_model_path(s.encoder))
     ckpt = os.path.join(s.output, "lstm.pt")
     settings = asdict(s)
     if s.resume:
-        check_resume_settings(s.output, settings, RESUME_MUST_MATCH)
+        check_resume_settings(s.output, settings,
+                              RESUME_MUST_MATCH + (("epochs",) if s.lr_schedule == "cosine" else ()))
     elif os.path.exists(ckpt) and not s.force:
         raise PbdcaeError(f"{ckpt}: already exists (use --resume to continue the run or --force to restart)")
     enc, enc_meta, split = load_sequences(s.encoder, s.data, s.progress)
     nf = enc.cfg.feature_size
     train_seqs = [x for _, x in split["train"]]
     val_seqs = [x for _, x in split["val"]] or train_seqs[:1]
-    norm = Normalizer.fit(train_seqs)
+    norm = Normalizer.fit(train_seqs, (joint_slice(nf),) if s.joint_norm == "pooled" else ())
     dims = {"features": nf, "joints": 12, "gripper": 1, "hidden": s.hidden, "layers": s.layers}
     encoder = encoder_record(s.encoder, enc, enc_meta)
     torch.manual_seed(s.seed)
-    model = MotionLSTM(nf + 13, s.hidden, s.layers).to(device)
+    model = MotionLSTM(nf + 13, s.hidden, s.layers)
+    if s.init == "chrono":
+        chrono_init_(model, max(len(x) for x in train_seqs))
+    model = model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=s.lr)
     state = {"epoch": 0, "global_step": 0, "wall_s": 0.0}
     if s.resume:
@@ -163,6 +184,7 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
     z_train = [norm.encode(x) for x in train_seqs]
     weights = {"alpha": s.alpha, "beta": s.beta, "gamma": s.gamma}
     t0, wall0, steps_this_call, row = time.time(), state["wall_s"], 0, {}
+    total_steps = s.epochs * math.ceil(len(z_train) / s.batch_size)
     from tqdm import tqdm
     bar = tqdm(total=s.epochs, initial=state["epoch"], desc="lstm", unit="epoch", disable=not s.progress)
     while state["epoch"] < s.epochs:
@@ -174,6 +196,8 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
         model.train()
         for i in range(0, len(order), s.batch_size):
             x, mask = pad_batch([z_train[k] for k in order[i:i + s.batch_size]])
+            for group in opt.param_groups:
+                group["lr"] = step_lr(s, state["global_step"], total_steps)
             losses = paper_losses(model, x.to(device), mask.to(device), (s.alpha, s.beta, s.gamma))
             opt.zero_grad(set_to_none=True)
             losses.total.backward()
@@ -198,6 +222,7 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
         row = {"epoch": state["epoch"], "global_step": state["global_step"], "loss": round(m[0], 6),
                "loss_multi": round(m[1], 6), "loss_single": round(m[2], 6), "loss_state": round(m[3], 6),
                "val_joint_rmse_deg": "" if math.isnan(val) else round(val, 4),
+               "lr": step_lr(s, state["global_step"], total_steps),
                "epoch_s": round(time.time() - te, 3), "wall_s": round(state["wall_s"], 1)}
         log.row(row)
         bar.update(1)

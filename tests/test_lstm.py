@@ -164,7 +164,8 @@ def test_tiny_policy_path_end_to_end(tiny_runs, capsys):
                  "-o", str(root / "eval"), "--quiet"]) == 0
     res = json.loads((root / "eval" / "lstm.json").read_text())
     assert list(res["models"]) == ["fp", "pb"] and all(m["joint_rmse_deg"] > 0 for m in res["models"].values())
-    assert set(res["baselines_joint_rmse_deg"]) == {"mean_posture", "mean_trajectory"}
+    b = res["baselines_joint_rmse_deg"]
+    assert set(b) == {"mean_posture", "mean_trajectory", "scene_floor_estimate"} and b["scene_floor_estimate"] > 0
     assert (root / "eval" / "joints.png").is_file()
     outs = {}
     for backend in ("torch", "golden", "csim"):
@@ -235,3 +236,48 @@ def test_eval_baselines_against_a_hand_computed_case(tmp_path):
                           rate_hz=10, source="test", robot="test", split=split)
     b = baselines(str(path))
     assert b["mean_posture"] == pytest.approx(0.25) and b["mean_trajectory"] == pytest.approx(0.0)
+
+
+def test_scene_floor_regenerates_synthetic_scenes_and_refuses_others(tmp_path):
+    """The floor is computed only where the seed reproduces the recorded joints exactly (same
+    seed and script length); eval reports the per-scene figure of its one validation episode."""
+    import h5py
+    from pbdcae_gen.eval_lstm import baselines
+    from pbdcae_gen.synth.floor import reproduces, scene_floor_sq
+    from pbdcae_gen.synthesize import synthesize
+    path = tmp_path / "s.h5"
+    synthesize(str(path), 3, seed=4, height=16, width=16, length=60, progress=False)
+    with h5py.File(path, "r") as f:
+        g = f["episodes"]["ep0002"]
+        seed, joints = int(g.attrs["seed"]), g["joints"][()]
+        assert int(g.attrs["script_length"]) == 60
+    assert reproduces(seed, 60, joints)
+    assert not reproduces(seed, 440, joints)
+    sq, count = scene_floor_sq(seed, 60, realizations=6)
+    assert count > 0 and 0.1 < np.sqrt(sq / count) < 30
+    b = baselines(str(path), floor_realizations=6)
+    assert b["scene_floor_estimate"] == pytest.approx(np.sqrt(sq / count), abs=1e-4)   # one val episode
+    with h5py.File(path, "r+") as f:
+        f["episodes"]["ep0002"]["joints"][5, 0] += 0.5
+    assert "scene_floor_estimate" not in baselines(str(path), floor_realizations=6)
+
+
+def test_chrono_init_and_pooled_joint_normalization():
+    from pbdcae_gen.lstm_model import chrono_init_
+    torch.manual_seed(0)
+    m = MotionLSTM(5, 7, 2)
+    chrono_init_(m, 100)
+    for lstm in m.lstms:
+        b = (lstm.bias_ih_l0 + lstm.bias_hh_l0).detach()
+        f, i = b[7:14], b[:7]
+        assert torch.all(f >= 0) and torch.all(f <= np.log(99) + 1e-6) and float(f.std()) > 0.1
+        assert torch.equal(i, -f)
+    with pytest.raises(ValueError, match="t_max >= 3"):
+        chrono_init_(m, 2)
+    rng = np.random.default_rng(0)
+    seqs = [rng.normal(size=(20, 5)) * [1, 2, 10, 0.1, 3] for _ in range(3)]
+    n = Normalizer.fit(seqs, (slice(1, 4),))
+    allx = np.concatenate(seqs)
+    assert np.allclose(n.std[1:4], np.sqrt(np.mean(allx[:, 1:4].std(0) ** 2)), rtol=1e-5)
+    assert np.allclose(n.std[[0, 4]], allx[:, [0, 4]].std(0), rtol=1e-5)
+    assert np.allclose(n.mean, allx.mean(0), rtol=1e-5, atol=1e-6)
