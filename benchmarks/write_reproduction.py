@@ -2,12 +2,12 @@
 reproduction run's outputs (run folders, eval outputs, rollouts).
 
     python benchmarks/write_reproduction.py --root /path/to/repro [--phases 'runs6/{v}:3'] [--eval eval6]
-        [--lstm 'runs6/{v}-lstm'] [--rollouts rollouts6]
+        [--lstm 'runs7/{v}-lstm-cos'] [--lstm-eval eval7] [--rollouts rollouts7]
 
 (the defaults are the layout of the commands in docs/reproduction.md)
 
 Expects under ROOT: demos.h5, the DCAE phase folders, EVAL/psnr.json, the LSTM
-run folders, EVAL/lstm.json, ROLLOUTS/{fp,pb}/rollouts.json.
+run folders, LSTM_EVAL/lstm.json, ROLLOUTS/{fp,pb}/rollouts.json.
 Everything it writes is read from those files; nothing is typed in by hand.
 """
 from __future__ import annotations
@@ -52,9 +52,10 @@ def main():
     ap.add_argument("--phases", default="runs6/{v}:3",
                     help="DCAE training phases, folder pattern:epochs each, in order (the last phase's "
                          "epoch snapshot is the evaluated model)")
-    ap.add_argument("--eval", default="eval6", help="folder of psnr.json and lstm.json under ROOT")
-    ap.add_argument("--lstm", default="runs6/{v}-lstm", help="LSTM run folder pattern under ROOT")
-    ap.add_argument("--rollouts", default="rollouts6", help="rollout folder under ROOT")
+    ap.add_argument("--eval", default="eval6", help="folder of psnr.json under ROOT")
+    ap.add_argument("--lstm-eval", default="eval7", help="folder of lstm.json under ROOT")
+    ap.add_argument("--lstm", default="runs7/{v}-lstm-cos", help="LSTM run folder pattern under ROOT")
+    ap.add_argument("--rollouts", default="rollouts7", help="rollout folder under ROOT")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "reproduction.json"))
     a = ap.parse_args()
     root = a.root
@@ -91,7 +92,7 @@ def main():
         "psnr_frames": psnr["pb"]["frames"],
         "paper_psnr_db": {"fp": 21.85, "fb": 7.164, "pb": 20.78},
     }
-    lstm_path = os.path.join(root, a.eval, "lstm.json")
+    lstm_path = os.path.join(root, a.lstm_eval, "lstm.json")
     if os.path.isfile(lstm_path):
         lj = json.load(open(lstm_path))["models"]
         out["joint_err_deg"] = {v: lj[v]["joint_rmse_deg"] for v in ("fp", "fb", "pb") if v in lj}
@@ -107,8 +108,13 @@ def main():
             r = next(iter(lstm_runs.values()))
             v0 = next(iter(lstm_runs))
             last = read_log(os.path.join(lstm_dir[v0], "log.csv"))[-1]   # run.json keeps the first --epochs
-            out["lstm_budget"] = {"epochs": int(last["epoch"]), "steps": int(last["global_step"]), "batch_size": r["batch_size"], "lr": r["lr"],
-                                  "alpha": r["alpha"], "beta": r["beta"], "gamma": r["gamma"]}
+            out["lstm_budget"] = {"epochs": int(last["epoch"]), "steps": int(last["global_step"]),
+                                  "batch_size": r["batch_size"], "lr": r["lr"],
+                                  "lr_schedule": r.get("lr_schedule", "constant"), "lr_min": r.get("lr_min", 0.0),
+                                  "init": r.get("init", "torch"), "joint_norm": r.get("joint_norm", "per-joint"),
+                                  "alpha": r["alpha"], "beta": r["beta"], "gamma": r["gamma"],
+                                  "wall_s": {v: float(read_log(os.path.join(lstm_dir[v], "log.csv"))[-1]["wall_s"])
+                                             for v in lstm_runs}}
     succ = {}
     for v in ("fp", "pb"):
         p = os.path.join(root, a.rollouts, v, "rollouts.json")

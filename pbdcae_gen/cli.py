@@ -246,6 +246,9 @@ def cmd_eval_lstm(args) -> None:
 
 def _policy(args):
     from .policy import Policy
+    if args.threads:
+        import torch
+        torch.set_num_threads(args.threads)      # e.g. 1 per process when several run side by side
     if (Path(args.policy) / "project.json").is_file():
         return Policy.from_project(args.policy, backend=args.backend, color=args.color)
     return Policy.from_run(args.policy, backend=args.backend, color=args.color)
@@ -420,6 +423,7 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--policy", required=True, help="`train lstm` run folder, or an exported folder with host/")
         p.add_argument("--backend", default="golden", choices=["torch", "golden", "csim", "board"])
         p.add_argument("--color", default="rgb", choices=["rgb", "bgr"], help="channel order of the frames")
+        p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
         if name == "run":
             p.add_argument("--data", required=True)
             p.add_argument("--episode", default="0")
