@@ -146,10 +146,14 @@ def _lstm_settings(root, data, enc, out, **kw):
 
 
 def test_lstm_resume_gives_the_uninterrupted_weights(tiny_runs):
+    """Also covers the chrono init (seeded) and the cosine schedule (a function of the step)."""
     root, data = tiny_runs
-    train_lstm(_lstm_settings(root, data, "pb", "whole"))
-    assert train_lstm(_lstm_settings(root, data, "pb", "cut"), stop_after_steps=5) == {"stopped_at_step": 5}
-    train_lstm(_lstm_settings(root, data, "pb", "cut", resume=True))
+    cos = dict(lr_schedule="cosine", lr_min=1e-5)
+    train_lstm(_lstm_settings(root, data, "pb", "whole", **cos))
+    assert train_lstm(_lstm_settings(root, data, "pb", "cut", **cos), stop_after_steps=5) == {"stopped_at_step": 5}
+    train_lstm(_lstm_settings(root, data, "pb", "cut", resume=True, **cos))
+    with pytest.raises(PbdcaeError, match="epochs"):      # a cosine run's length is part of its schedule
+        train_lstm(_lstm_settings(root, data, "pb", "cut", resume=True, epochs=6, **cos))
     a = torch.load(root / "whole" / "lstm.pt", weights_only=True)["state_dict"]
     b = torch.load(root / "cut" / "lstm.pt", weights_only=True)["state_dict"]
     assert all(torch.equal(a[k], b[k]) for k in a)
