@@ -3,11 +3,13 @@ reproduction run's outputs (run folders, eval outputs, rollouts).
 
     python benchmarks/write_reproduction.py --root /path/to/repro [--phases 'runs6/{v}:3'] [--eval eval6]
         [--lstm 'runs7/{v}-lstm-cos'] [--lstm-eval eval7] [--rollouts rollouts7]
+        [--rollouts-limited rollouts7-lim3]
 
 (the defaults are the layout of the commands in docs/reproduction.md)
 
 Expects under ROOT: demos.h5, the DCAE phase folders, EVAL/psnr.json, the LSTM
-run folders, LSTM_EVAL/lstm.json, ROLLOUTS/{fp,pb}/rollouts.json.
+run folders, LSTM_EVAL/lstm.json, ROLLOUTS/{fp,pb}/rollouts.json and, if there,
+ROLLOUTS_LIMITED/{fp,pb}/rollouts.json.
 Everything it writes is read from those files; nothing is typed in by hand.
 """
 from __future__ import annotations
@@ -56,6 +58,8 @@ def main():
     ap.add_argument("--lstm-eval", default="eval7", help="folder of lstm.json under ROOT")
     ap.add_argument("--lstm", default="runs7/{v}-lstm-cos", help="LSTM run folder pattern under ROOT")
     ap.add_argument("--rollouts", default="rollouts7", help="rollout folder under ROOT")
+    ap.add_argument("--rollouts-limited", default="rollouts7-lim3",
+                    help="rollout folder of the same policies with --max-joint-step (optional)")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "reproduction.json"))
     a = ap.parse_args()
     root = a.root
@@ -115,16 +119,20 @@ def main():
                                   "alpha": r["alpha"], "beta": r["beta"], "gamma": r["gamma"],
                                   "wall_s": {v: float(read_log(os.path.join(lstm_dir[v], "log.csv"))[-1]["wall_s"])
                                              for v in lstm_runs}}
-    succ = {}
-    for v in ("fp", "pb"):
-        p = os.path.join(root, a.rollouts, v, "rollouts.json")
-        if os.path.isfile(p):
-            rj = json.load(open(p))
-            succ[v] = rj["success_rate"]
-            out.setdefault("rollout", {})[v] = {"episodes": rj["episodes"], "steps": rj["steps"],
-                                                "successes": rj["successes"], "backend": rj["backend"]}
-    if succ:
-        out["rollout_success"] = succ
+    for folder, key, detail in ((a.rollouts, "rollout_success", "rollout"),
+                                (a.rollouts_limited, "rollout_success_joint_step_limited", "rollout_joint_step_limited")):
+        succ = {}
+        for v in ("fp", "pb"):
+            p = os.path.join(root, folder, v, "rollouts.json")
+            if os.path.isfile(p):
+                rj = json.load(open(p))
+                succ[v] = rj["success_rate"]
+                out.setdefault(detail, {})[v] = {"episodes": rj["episodes"], "steps": rj["steps"],
+                                                 "successes": rj["successes"], "backend": rj["backend"],
+                                                 "folded": sum(r["folded"] for r in rj["results"]),
+                                                 "max_joint_step_deg": rj.get("max_joint_step_deg", 0.0)}
+        if succ:
+            out[key] = succ
     with open(a.out, "w") as f:
         json.dump(out, f, indent=2)
         f.write("\n")

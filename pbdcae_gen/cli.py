@@ -249,9 +249,14 @@ def _policy(args):
     if args.threads:
         import torch
         torch.set_num_threads(args.threads)      # e.g. 1 per process when several run side by side
+    if args.max_joint_step < 0:
+        raise PbdcaeError(f"--max-joint-step {args.max_joint_step}: expected >= 0 (degrees per step, 0 = off)")
     if (Path(args.policy) / "project.json").is_file():
-        return Policy.from_project(args.policy, backend=args.backend, color=args.color)
-    return Policy.from_run(args.policy, backend=args.backend, color=args.color)
+        pol = Policy.from_project(args.policy, backend=args.backend, color=args.color)
+    else:
+        pol = Policy.from_run(args.policy, backend=args.backend, color=args.color)
+    pol.max_joint_step_deg = args.max_joint_step
+    return pol
 
 
 def cmd_run(args) -> None:
@@ -424,6 +429,8 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--backend", default="golden", choices=["torch", "golden", "csim", "board"])
         p.add_argument("--color", default="rgb", choices=["rgb", "bgr"], help="channel order of the frames")
         p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+        p.add_argument("--max-joint-step", type=float, default=0.0,
+                       help="limit each command to this many degrees from the joint reading (0: off)")
         if name == "run":
             p.add_argument("--data", required=True)
             p.add_argument("--episode", default="0")

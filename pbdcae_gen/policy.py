@@ -66,6 +66,10 @@ class Policy:
         self.lstm, self.encode, (self.height, self.width) = lstm, encoder_fn, in_hw
         self.color, self.backend = color, backend
         self.nf = int(lstm.info["features"])
+        # opt-in safety limit: a command moves each joint at most this far from its reading (degrees per
+        # step; 0 = off).  The LSTM's first command from the zero state can be far from the start
+        # posture (docs/reproduction.md); a real arm should not follow such a jump in one step.
+        self.max_joint_step_deg = 0.0
         self.timing = {"preprocess": 0.0, "encoder": 0.0, "lstm": 0.0, "steps": 0}
 
     # ---------------------------------------------------------------- build
@@ -150,7 +154,10 @@ class Policy:
         self.timing["encoder"] += t2 - t1
         self.timing["lstm"] += t3 - t2
         self.timing["steps"] += 1
-        return y[self.nf:self.nf + 12].copy(), float(y[self.nf + 12])
+        cmd = y[self.nf:self.nf + 12].copy()
+        if self.max_joint_step_deg > 0:
+            cmd = j + np.clip(cmd - j, -self.max_joint_step_deg, self.max_joint_step_deg)
+        return cmd, float(y[self.nf + 12])
 
 
 def check_pair(run: str, payload: dict, encoder, encoder_hash: str) -> None:

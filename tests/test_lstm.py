@@ -285,3 +285,20 @@ def test_chrono_init_and_pooled_joint_normalization():
     assert np.allclose(n.std[1:4], np.sqrt(np.mean(allx[:, 1:4].std(0) ** 2)), rtol=1e-5)
     assert np.allclose(n.std[[0, 4]], allx[:, [0, 4]].std(0), rtol=1e-5)
     assert np.allclose(n.mean, allx.mean(0), rtol=1e-5, atol=1e-6)
+
+
+def test_policy_joint_step_limit(tiny_runs):
+    root, data = tiny_runs
+    if not (root / "pb-lstm").exists():
+        train_lstm(_lstm_settings(root, data, "pb", "pb-lstm", epochs=1))
+    pol = Policy.from_run(str(root / "pb-lstm"), backend="golden")
+    frame = np.full((30, 40, 3), 90, np.uint8)
+    j = np.linspace(-40, 40, 12).astype(np.float32)
+    free = [pol.step(frame, j, 0.0)[0] for _ in range(3)]
+    pol.reset()
+    pol.max_joint_step_deg = 0.5
+    limited = [pol.step(frame, j, 0.0)[0] for _ in range(3)]
+    for f, l in zip(free, limited):     # the limit clips the command; the LSTM's state is not touched by it
+        assert np.all(np.abs(l - j) <= 0.5 + 1e-5)
+        assert np.allclose(l, j + np.clip(f - j, -0.5, 0.5), atol=1e-5)
+    assert np.max(np.abs(free[0] - j)) > 0.5        # else the test would not exercise the limit
