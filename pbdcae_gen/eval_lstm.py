@@ -27,6 +27,7 @@ from .dataset import DemoFile
 from .lstm_checkpoint import load_lstm
 from .runlog import write_json_atomic
 from .show import save_figure_atomic
+from .synth.floor import held
 from .synth.kinematics import JOINT_NAMES
 from .train_lstm import joint_slice, load_sequences, multi_step_joint_rmse
 
@@ -41,9 +42,9 @@ def baselines(data: str, floor_realizations: int = FLOOR_REALIZATIONS) -> dict:
         val = [demos.joints[n].astype(np.float64) for n in demos.names("val")]
         val_attrs = [demos.attrs(n) for n in demos.names("val")]
     t_max = max(len(j) for j in train + val)
-    held = np.stack([np.concatenate([j, np.repeat(j[-1:], t_max - len(j), 0)]) for j in train])
+    train_held = held(train, t_max)
     predictions = {"mean_posture": lambda n: np.broadcast_to(np.concatenate(train).mean(0), (n, 12)),
-                   "mean_trajectory": lambda n: held.mean(0)[:n]}
+                   "mean_trajectory": lambda n: train_held.mean(0)[:n]}
     out = {}
     for name, predict in predictions.items():
         err = np.concatenate([(predict(len(j))[1:] - j[1:]).ravel() for j in val])

@@ -91,7 +91,7 @@ def chrono_init_(model: MotionLSTM, t_max: int) -> None:
     Why: the multi-step test starts every episode from the zero state and the same home
     posture; after t=1 the closed loop must keep the task's timing in its cells for ~440
     steps.  With torch's default biases (forget gate ~0.5, a memory of a few steps) the
-    closed loop of our runs settled on a fixed posture after the first reach (joint RMSE no
+    closed loop of our runs settled on a fixed posture after the first reach (joint RMSE barely
     better than a constant posture after 2,660 steps); with chrono biases it followed the
     task's phases within 200 steps.  Uses torch's global generator (seeded by the caller)."""
     if t_max < 3:

@@ -162,7 +162,7 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
     torch.manual_seed(s.seed)
     model = MotionLSTM(nf + 13, s.hidden, s.layers)
     if s.init == "chrono":
-        chrono_init_(model, max(len(x) for x in train_seqs))
+        chrono_init_(model, max(3, max(len(x) for x in train_seqs)))     # 3: the smallest t_max it takes
     model = model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=s.lr)
     state = {"epoch": 0, "global_step": 0, "wall_s": 0.0}

@@ -29,8 +29,9 @@ RECORDED_STREAM = 0x5C21        # synthesize_episode's script stream: default_rn
 FLOOR_STREAM = 0xF100           # fresh draws: default_rng([seed, FLOOR_STREAM, r])
 
 
-def _held(runs: list[np.ndarray]) -> np.ndarray:
-    t = max(len(j) for j in runs)
+def held(runs: list[np.ndarray], t: int | None = None) -> np.ndarray:
+    """(len(runs), t, dims): each run held at its last step up to t steps (default: the longest)."""
+    t = t or max(len(j) for j in runs)
     return np.stack([np.concatenate([j, np.repeat(j[-1:], t - len(j), 0)]) for j in runs])
 
 
@@ -46,7 +47,7 @@ def scene_floor_sq(seed: int, length: int = NOMINAL_LENGTH, realizations: int = 
         raise ValueError("realizations must be >= 2")
     runs = [scripted_commands(Demonstrator(8, 8, seed), np.random.default_rng([seed, FLOOR_STREAM, r]), length)[0]
             .astype(np.float64) for r in range(realizations)]
-    mean = _held(runs).mean(0)
+    mean = held(runs).mean(0)
     sq = sum(float(np.sum((mean[1:len(j)] - j[1:]) ** 2)) for j in runs)
     count = sum((len(j) - 1) * j.shape[1] for j in runs)
     return sq * realizations / (realizations - 1), count
