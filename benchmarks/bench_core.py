@@ -30,13 +30,13 @@ def main() -> None:
     os.environ["PBDCAE_CACHE"] = str(work / "cache")      # build from scratch, generic objects included
 
     from golden import run_encoder
-    from pbdcae_gen import csim
-    from pbdcae_gen.config import preset
-    from pbdcae_gen.export import model_to_bundle
-    from pbdcae_gen.hls_project import write_project
-    from pbdcae_gen.hw_plan import make_plan
-    from pbdcae_gen.random_model import random_model
-    from pbdcae_gen.vectors import test_frames
+    from pbdcae_gen.hls import csim
+    from pbdcae_gen.vision.config import preset
+    from pbdcae_gen.vision.export import model_to_bundle
+    from pbdcae_gen.hls.render import write_project
+    from pbdcae_gen.hls.plan import make_plan
+    from pbdcae_gen.vision.random_model import random_model
+    from pbdcae_gen.hls.vectors import test_frames
 
     cfg = preset("paper")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "

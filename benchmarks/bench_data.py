@@ -21,11 +21,11 @@ import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from pbdcae_gen.config import preset                      # noqa: E402
-from pbdcae_gen.frame_loader import FrameDataset, stack_frames   # noqa: E402
-from pbdcae_gen.model import PBDCAE                       # noqa: E402
+from pbdcae_gen.vision.config import preset                      # noqa: E402
+from pbdcae_gen.data.loader import FrameDataset, stack_frames   # noqa: E402
+from pbdcae_gen.vision.model import PBDCAE                       # noqa: E402
 from pbdcae_gen.synth.script import synthesize_episode    # noqa: E402
-from pbdcae_gen.synthesize import synthesize              # noqa: E402
+from pbdcae_gen.data.synthesize import synthesize              # noqa: E402
 
 
 def bench_demonstrator(episodes: int) -> float:

@@ -23,10 +23,10 @@ import torch
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from golden.lstm import LstmRuntime                                   # noqa: E402
-from pbdcae_gen.config import preset                                  # noqa: E402
-from pbdcae_gen.lstm_model import MotionLSTM, Normalizer              # noqa: E402
-from pbdcae_gen.policy import Policy, make_encoder, policy_arrays      # noqa: E402
-from pbdcae_gen.random_model import random_model                      # noqa: E402
+from pbdcae_gen.vision.config import preset                                  # noqa: E402
+from pbdcae_gen.motion.model import MotionLSTM, Normalizer              # noqa: E402
+from pbdcae_gen.runtime.policy import Policy, make_encoder, policy_arrays      # noqa: E402
+from pbdcae_gen.vision.random_model import random_model                      # noqa: E402
 
 
 def random_policy_parts():
@@ -60,13 +60,13 @@ def main():
     joints = np.zeros(12, np.float32)
     if a.policy:
         pol = Policy.from_run(a.policy, backend="golden")
-        from pbdcae_gen.checkpoint import load_checkpoint
-        from pbdcae_gen.lstm_checkpoint import load_lstm
+        from pbdcae_gen.vision.checkpoint import load_checkpoint
+        from pbdcae_gen.motion.checkpoint import load_lstm
         enc, _ = load_checkpoint(load_lstm(a.policy)[2]["encoder"]["run"])
         lstm = pol.lstm
     else:
         enc, lstm = random_policy_parts()
-    from pbdcae_gen.preprocess import to_model_input
+    from pbdcae_gen.data.preprocess import to_model_input
     pre = median_ms(lambda: to_model_input(raw, 142, 142), a.steps)
     x_in = to_model_input(raw, 142, 142)
     feats = np.zeros(64, np.float32)

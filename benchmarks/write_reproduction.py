@@ -23,7 +23,7 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from pbdcae_gen.dataset import DemoFile          # noqa: E402
+from pbdcae_gen.data.demofile import DemoFile          # noqa: E402
 
 
 def read_log(path):

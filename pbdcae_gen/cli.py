@@ -10,14 +10,14 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import PbdcaeError
+from .common.errors import PbdcaeError
 
 
 def _load_bundle_or_checkpoint(path: str):
     """(bundle, source description).  A .pbb bundle is read without torch."""
     import zipfile
     from golden import read_bundle
-    from .checkpoint import resolve_model_path
+    from .vision.checkpoint import resolve_model_path
     path = resolve_model_path(path)
     p = Path(path)
     if not p.is_file():
@@ -26,23 +26,23 @@ def _load_bundle_or_checkpoint(path: str):
         with zipfile.ZipFile(p) as zf:
             if "manifest.json" in zf.namelist():
                 return read_bundle(path), p.name
-    from .checkpoint import load_checkpoint
-    from .export import model_to_bundle
+    from .vision.checkpoint import load_checkpoint
+    from .vision.export import model_to_bundle
     model, meta = load_checkpoint(path)
     return model_to_bundle(model, {"checkpoint": p.name, **{k: v for k, v in meta.items() if isinstance(v, (str, int, float))}}), p.name
 
 
 def _plan(bundle, args):
-    from .hw_plan import make_plan, parse_fold_overrides
+    from .hls.plan import make_plan, parse_fold_overrides
     if args.clock_mhz <= 0 or args.target_fps <= 0:
         raise PbdcaeError("--clock-mhz and --target-fps must be positive")
     return make_plan(bundle, parse_fold_overrides(args.fold), args.clock_mhz, args.target_fps)
 
 
 def cmd_init(args) -> None:
-    from .checkpoint import save_checkpoint
-    from .config import preset
-    from .random_model import random_model
+    from .vision.checkpoint import save_checkpoint
+    from .vision.config import preset
+    from .vision.random_model import random_model
     out = Path(args.output)
     if out.exists() and not args.force:
         raise PbdcaeError(f"{out}: already exists (use --force to replace it)")
@@ -56,8 +56,8 @@ def cmd_init(args) -> None:
 def _config_of(path: str):
     """Config of a checkpoint, or of a bundle (its recorded config)."""
     import zipfile
-    from .checkpoint import resolve_model_path
-    from .config import ModelConfig
+    from .vision.checkpoint import resolve_model_path
+    from .vision.config import ModelConfig
     path = resolve_model_path(path)
     p = Path(path)
     if zipfile.is_zipfile(p):
@@ -66,14 +66,14 @@ def _config_of(path: str):
                 from golden import read_bundle
                 b = read_bundle(path)
                 return ModelConfig.from_dict(b.source.get("preset_config", {}), where=f"{path}: source.preset_config"), b
-    from .checkpoint import load_checkpoint
-    from .export import model_to_bundle
+    from .vision.checkpoint import load_checkpoint
+    from .vision.export import model_to_bundle
     model, _ = load_checkpoint(path)
     return model.cfg, (model_to_bundle(model) if model.binary_encoder else None)
 
 
 def cmd_report(args) -> None:
-    from .report import estimate_table, table_one
+    from .hls.report import estimate_table, table_one
     cfg, bundle = _config_of(args.model)
     print(f"Table I for {args.model} ({cfg.height}x{cfg.width}x3, conv {list(cfg.conv_channels)}, "
           f"fc {list(cfg.fc_widths)}, features {cfg.feature_size}, variant {cfg.variant})")
@@ -86,10 +86,10 @@ def cmd_report(args) -> None:
 def _policy_host_files(lstm_run: str):
     """(encoder checkpoint path, {relative path: bytes}) for exporting an LSTM run as one deployable folder."""
     import json
-    from .checkpoint import load_checkpoint
-    from .features import model_hash
-    from .lstm_checkpoint import load_lstm
-    from .policy import check_pair, npz_bytes, policy_arrays
+    from .vision.checkpoint import load_checkpoint
+    from .motion.features import model_hash
+    from .motion.checkpoint import load_lstm
+    from .runtime.policy import check_pair, npz_bytes, policy_arrays
     model, norm, payload = load_lstm(lstm_run)
     enc_path = payload["encoder"]["run"]
     if not Path(enc_path).exists():
@@ -108,9 +108,9 @@ def _is_lstm_run(path: str) -> bool:
 
 
 def cmd_export(args) -> None:
-    from .hls_project import write_project
-    from .report import estimate_table
-    from .vectors import test_frames
+    from .hls.render import write_project
+    from .hls.report import estimate_table
+    from .hls.vectors import test_frames
     extra, model_path = None, args.model
     if _is_lstm_run(args.model):
         model_path, extra = _policy_host_files(args.model)
@@ -128,8 +128,8 @@ def cmd_export(args) -> None:
 
 
 def cmd_csim(args) -> None:
-    from . import csim
-    from .vectors import test_frames
+    from .hls import csim
+    from .hls.vectors import test_frames
     import json
     project = Path(args.project)
     if not (project / "project.json").is_file():
@@ -170,14 +170,14 @@ def _size(text: str) -> tuple[int, int]:
 
 def _size_of(args) -> tuple[int, int]:
     if args.preset:
-        from .config import preset
+        from .vision.config import preset
         cfg = preset(args.preset)
         return cfg.height, cfg.width
     return _size(args.size)
 
 
 def cmd_data_synth(args) -> None:
-    from .synthesize import synthesize
+    from .data.synthesize import synthesize
     if args.episodes < 1 or args.length < 20:
         raise PbdcaeError("--episodes must be >= 1 and --length >= 20")
     h, w = _size_of(args)
@@ -188,7 +188,7 @@ def cmd_data_synth(args) -> None:
 
 
 def cmd_data_import(args) -> None:
-    from . import importers
+    from .data import importers
     h, w = _size_of(args)
     if args.kind == "frames":
         r = importers.import_frames(args.sources, args.output, h, w, val_every=args.val_every,
@@ -202,13 +202,13 @@ def cmd_data_import(args) -> None:
 
 
 def cmd_data_show(args) -> None:
-    from .show import show_episode
+    from .data.show import show_episode
     out = show_episode(args.data, args.episode, args.output, frames=args.frames)
     print(f"wrote {out}")
 
 
 def cmd_train_dcae(args) -> None:
-    from .train_dcae import TrainSettings, train
+    from .vision.train import TrainSettings, train
     s = TrainSettings(data=args.data, output=args.output, variant=args.variant, preset=args.preset,
                       epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       lr_schedule=args.lr_schedule, lr_min=args.lr_min, seed=args.seed,
@@ -223,12 +223,12 @@ def cmd_train_dcae(args) -> None:
 
 
 def cmd_eval_dcae(args) -> None:
-    from .eval_dcae import evaluate
+    from .vision.evaluate import evaluate
     evaluate(args.runs, args.data, args.output, max_frames=args.max_frames, figure_frames=args.figure_frames)
 
 
 def cmd_train_lstm(args) -> None:
-    from .train_lstm import LstmSettings, train_lstm
+    from .motion.train import LstmSettings, train_lstm
     s = LstmSettings(encoder=args.encoder, data=args.data, output=args.output, epochs=args.epochs,
                      batch_size=args.batch_size, lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
                      alpha=args.alpha, beta=args.beta, gamma=args.gamma, seed=args.seed, clip=args.clip,
@@ -240,12 +240,12 @@ def cmd_train_lstm(args) -> None:
 
 
 def cmd_eval_lstm(args) -> None:
-    from .eval_lstm import evaluate_lstm
+    from .motion.evaluate import evaluate_lstm
     evaluate_lstm(args.runs, args.data, args.output, episode=args.episode, progress=not args.quiet)
 
 
 def _policy(args):
-    from .policy import Policy
+    from .runtime.policy import Policy
     if args.threads:
         import torch
         torch.set_num_threads(args.threads)      # e.g. 1 per process when several run side by side
@@ -260,7 +260,7 @@ def _policy(args):
 
 
 def cmd_run(args) -> None:
-    from .rollout import replay
+    from .runtime.rollout import replay
     r = replay(_policy(args), args.data, args.episode)
     t = r["timing_ms"]
     print(f"replayed episode {r['episode']} ({r['steps']} steps, backend {args.backend}): single-step joint "
@@ -269,7 +269,7 @@ def cmd_run(args) -> None:
 
 
 def cmd_rollout(args) -> None:
-    from .rollout import rollout
+    from .runtime.rollout import rollout
     pol = _policy(args)
     s = rollout(pol, args.episodes, args.seed, args.steps, pol.height, pol.width, args.output,
                 progress=not args.quiet)
@@ -279,7 +279,7 @@ def cmd_rollout(args) -> None:
 
 
 def _fold_options(p: argparse.ArgumentParser) -> None:
-    from .hw_plan import DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS
+    from .hls.plan import DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS
     p.add_argument("--fold", action="append", default=[], metavar="LAYER=PExSIMD",
                    help="folding of one layer, e.g. conv2=4x32 (repeatable); others are chosen automatically")
     p.add_argument("--clock-mhz", type=float, default=DEFAULT_CLOCK_MHZ, help="clock for estimates and csynth (MHz)")
@@ -288,7 +288,7 @@ def _fold_options(p: argparse.ArgumentParser) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    from .config import PRESETS, VARIANTS
+    from .vision.config import PRESETS, VARIANTS
     ap = argparse.ArgumentParser(prog="pbdcae-gen", description="PB-DCAE encoder -> Vitis HLS C++ generator")
     sub = ap.add_subparsers(dest="command", required=True)
 

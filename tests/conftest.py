@@ -4,12 +4,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pbdcae_gen.config import ModelConfig, preset
-from pbdcae_gen.export import model_to_bundle
-from pbdcae_gen.hls_project import write_project
-from pbdcae_gen.hw_plan import make_plan
-from pbdcae_gen.random_model import random_model
-from pbdcae_gen.vectors import test_frames as make_test_frames
+from pbdcae_gen.vision.config import ModelConfig, preset
+from pbdcae_gen.vision.export import model_to_bundle
+from pbdcae_gen.hls.render import write_project
+from pbdcae_gen.hls.plan import make_plan
+from pbdcae_gen.vision.random_model import random_model
+from pbdcae_gen.hls.vectors import test_frames as make_test_frames
 
 _models: dict = {}
 _projects: dict = {}

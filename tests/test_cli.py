@@ -7,7 +7,7 @@ import sys
 import pytest
 import torch
 
-from pbdcae_gen.checkpoint import load_checkpoint, save_checkpoint
+from pbdcae_gen.vision.checkpoint import load_checkpoint, save_checkpoint
 
 from conftest import get_model
 
@@ -137,7 +137,7 @@ def test_checkpoint_roundtrip(tmp_path):
 
 def test_report_and_export_from_bundle(tmp_path):
     from golden import write_bundle
-    from pbdcae_gen.export import model_to_bundle
+    from pbdcae_gen.vision.export import model_to_bundle
     write_bundle(model_to_bundle(get_model("small")), str(tmp_path / "s.pbb"))
     rc, out, err = run("report", "s.pbb", cwd=tmp_path)
     assert rc == 0, err

@@ -9,9 +9,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from golden import run_encoder
-from pbdcae_gen import csim
-from pbdcae_gen.config import ModelConfig
-from pbdcae_gen.hw_plan import Fold, divisors
+from pbdcae_gen.hls import csim
+from pbdcae_gen.vision.config import ModelConfig
+from pbdcae_gen.hls.plan import Fold, divisors
 
 from conftest import frames_for
 
@@ -133,7 +133,7 @@ int main() {
 
 
 def test_stream_stand_in_checks(tmp_path):
-    from pbdcae_gen.hls_project import hw_dir
+    from pbdcae_gen.hls.render import hw_dir
     (tmp_path / "t.cpp").write_text(STREAM_CHECK_PROGRAM)
     subprocess.run(["g++", "-std=c++14", "-Wall", "-Wextra", "-Werror", "-I", str(hw_dir() / "tb" / "sim_include"),
                     str(tmp_path / "t.cpp"), "-o", str(tmp_path / "t")], check=True)

@@ -11,13 +11,13 @@ import pytest
 from PIL import Image
 
 from pbdcae_gen.cli import main
-from pbdcae_gen.dataset import DemoFile, DemoWriter
-from pbdcae_gen.errors import PbdcaeError
-from pbdcae_gen.preprocess import to_model_input
+from pbdcae_gen.data.demofile import DemoFile, DemoWriter
+from pbdcae_gen.common.errors import PbdcaeError
+from pbdcae_gen.data.preprocess import to_model_input
 from pbdcae_gen.synth import JOINT_NAMES, Demonstrator, synthesize_episode
 from pbdcae_gen.synth.kinematics import forward, inverse
 from pbdcae_gen.synth.scene import home_joints
-from pbdcae_gen.synthesize import synthesize
+from pbdcae_gen.data.synthesize import synthesize
 
 from bagwriter import write_bag
 
@@ -266,7 +266,7 @@ def test_data_show_writes_a_png(tmp_path):
 
 
 def test_loader_streams_and_caches_the_same_frames(tmp_path):
-    from pbdcae_gen.frame_loader import FrameDataset
+    from pbdcae_gen.data.loader import FrameDataset
     path = tmp_path / "d.h5"
     synthesize(str(path), 3, seed=3, height=16, width=16, length=40, progress=False)
     ram = FrameDataset(str(path), "train", 16, 16)

@@ -6,7 +6,7 @@ import pytest
 
 from golden import BundleError, FrameError, read_bundle, run_encoder, write_bundle
 from golden.encoder import conv3x3_same, maxpool3x3s2
-from pbdcae_gen.export import model_to_bundle
+from pbdcae_gen.vision.export import model_to_bundle
 
 from conftest import frames_for, get_model
 

@@ -12,15 +12,15 @@ import pytest
 import torch
 
 from golden.lstm import LstmFileError, LstmRuntime
-from pbdcae_gen import features as features_mod
+from pbdcae_gen.motion import features as features_mod
 from pbdcae_gen.cli import main
-from pbdcae_gen.errors import PbdcaeError
-from pbdcae_gen.lstm_losses import paper_losses
-from pbdcae_gen.lstm_model import MotionLSTM, Normalizer
-from pbdcae_gen.policy import Policy, policy_arrays
-from pbdcae_gen.synthesize import synthesize
-from pbdcae_gen.train_dcae import TrainSettings, train
-from pbdcae_gen.train_lstm import LstmSettings, train_lstm
+from pbdcae_gen.common.errors import PbdcaeError
+from pbdcae_gen.motion.losses import paper_losses
+from pbdcae_gen.motion.model import MotionLSTM, Normalizer
+from pbdcae_gen.runtime.policy import Policy, policy_arrays
+from pbdcae_gen.data.synthesize import synthesize
+from pbdcae_gen.vision.train import TrainSettings, train
+from pbdcae_gen.motion.train import LstmSettings, train_lstm
 
 
 def _runtime_for(model, norm, nf):
@@ -115,9 +115,9 @@ def tiny_runs(tmp_path_factory):
 
 def test_features_are_the_golden_integers_and_a_mismatch_is_refused(tiny_runs, monkeypatch):
     from golden import features, run_encoder
-    from pbdcae_gen.checkpoint import load_checkpoint
-    from pbdcae_gen.dataset import DemoFile
-    from pbdcae_gen.export import model_to_bundle
+    from pbdcae_gen.vision.checkpoint import load_checkpoint
+    from pbdcae_gen.data.demofile import DemoFile
+    from pbdcae_gen.vision.export import model_to_bundle
     root, data = tiny_runs
     model, _ = load_checkpoint(str(root / "pb"))
     feats = features_mod.extract(model, str(data), progress=False, cache=False)
@@ -231,8 +231,8 @@ def test_policy_bad_input(tiny_runs, capsys):
 def test_eval_baselines_against_a_hand_computed_case(tmp_path):
     """Train: joints 0 for 3 steps and 2 for 5 steps (held at 2 after it ends).  Val: 4 steps of 1.
     Mean posture = (0*3 + 2*5)/8 = 1.25 -> RMSE 0.25; mean trajectory steps 2..4 = (0+2)/2 = 1 -> RMSE 0."""
-    from pbdcae_gen.dataset import DemoWriter
-    from pbdcae_gen.eval_lstm import baselines
+    from pbdcae_gen.data.demofile import DemoWriter
+    from pbdcae_gen.motion.evaluate import baselines
     path = tmp_path / "d.h5"
     with DemoWriter(str(path), 4, 4) as w:
         for name, value, n, split in (("a", 0.0, 3, "train"), ("b", 2.0, 5, "train"), ("c", 1.0, 4, "val")):
@@ -246,9 +246,9 @@ def test_scene_floor_regenerates_synthetic_scenes_and_refuses_others(tmp_path):
     """The floor is computed only where the seed reproduces the recorded joints exactly (same
     seed and script length); eval reports the per-scene figure of its one validation episode."""
     import h5py
-    from pbdcae_gen.eval_lstm import baselines
+    from pbdcae_gen.motion.evaluate import baselines
     from pbdcae_gen.synth.floor import reproduces, scene_floor_sq
-    from pbdcae_gen.synthesize import synthesize
+    from pbdcae_gen.data.synthesize import synthesize
     path = tmp_path / "s.h5"
     synthesize(str(path), 3, seed=4, height=16, width=16, length=60, progress=False)
     with h5py.File(path, "r") as f:
@@ -267,7 +267,7 @@ def test_scene_floor_regenerates_synthetic_scenes_and_refuses_others(tmp_path):
 
 
 def test_chrono_init_and_pooled_joint_normalization():
-    from pbdcae_gen.lstm_model import chrono_init_
+    from pbdcae_gen.motion.model import chrono_init_
     torch.manual_seed(0)
     m = MotionLSTM(5, 7, 2)
     chrono_init_(m, 100)

@@ -4,8 +4,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from pbdcae_gen.config import preset
-from pbdcae_gen.model import PBDCAE
+from pbdcae_gen.vision.config import preset
+from pbdcae_gen.vision.model import PBDCAE
 
 
 @pytest.mark.parametrize("name", ["paper", "tiny", "small"])

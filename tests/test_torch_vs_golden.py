@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from golden import run_encoder
-from pbdcae_gen.export import model_to_bundle
-from pbdcae_gen.model import layer_boundaries
+from pbdcae_gen.vision.export import model_to_bundle
+from pbdcae_gen.vision.model import layer_boundaries
 
 from conftest import frames_for, get_model
 

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from pbdcae_gen.checkpoint import load_checkpoint
+from pbdcae_gen.vision.checkpoint import load_checkpoint
 from pbdcae_gen.cli import main
-from pbdcae_gen.errors import PbdcaeError
-from pbdcae_gen.synthesize import synthesize
-from pbdcae_gen.train_dcae import TrainSettings, train
+from pbdcae_gen.common.errors import PbdcaeError
+from pbdcae_gen.data.synthesize import synthesize
+from pbdcae_gen.vision.train import TrainSettings, train
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -71,7 +71,7 @@ def test_resume_with_other_settings_is_refused_and_existing_runs_protected(tiny_
 
 
 def test_cosine_schedule_runs_from_lr_to_lr_min():
-    from pbdcae_gen.train_dcae import step_lr
+    from pbdcae_gen.vision.train import step_lr
     s = TrainSettings(data="", output="", lr=1e-3, lr_schedule="cosine", lr_min=1e-5)
     lrs = [step_lr(s, k, 100) for k in range(101)]
     assert lrs[0] == pytest.approx(1e-3) and lrs[50] == pytest.approx(0.5 * (1e-3 + 1e-5))
@@ -145,8 +145,8 @@ def test_tiny_path_end_to_end(tiny_demos, tmp_path, capsys):
 def test_binary_encoder_signs_move_in_a_short_training(tiny_demos, tmp_path):
     """Latent weights start within +-1/sqrt(fan_in), small enough for Adam steps to flip signs
     early (started in [-1, 1], whole layers kept every sign through such a run)."""
-    from pbdcae_gen.config import preset
-    from pbdcae_gen.model import PBDCAE
+    from pbdcae_gen.vision.config import preset
+    from pbdcae_gen.vision.model import PBDCAE
     torch.manual_seed(3)
     start = PBDCAE(preset("tiny", "pb"))
     layers = [*start.convs, *start.fcs]

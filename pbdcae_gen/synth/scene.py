@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PbdcaeError
+from ..common.errors import PbdcaeError
 from .kinematics import JOINT_NAMES, both_arms, inverse
 from .render import Camera, Painter, render_background
 from .towel import Towel

@@ -12,11 +12,11 @@ import time
 import numpy as np
 
 from .checkpoint import load_checkpoint
-from .dataset import DemoFile
-from .errors import PbdcaeError
+from ..data.demofile import DemoFile
+from ..common.errors import PbdcaeError
 from .metrics import psnr_db, reconstruct
-from .runlog import write_json_atomic
-from .show import save_figure_atomic
+from ..common.runlog import write_json_atomic
+from ..data.show import save_figure_atomic
 
 
 def validation_frames(data: str, height: int, width: int, max_frames: int) -> tuple[np.ndarray, list]:

@@ -11,9 +11,9 @@ import zipfile
 
 import torch
 
-from .atomic import atomic_path
+from ..common.atomic import atomic_path
 from .config import ModelConfig
-from .errors import PbdcaeError
+from ..common.errors import PbdcaeError
 from .model import PBDCAE
 
 CHECKPOINT_FORMAT = "pbdcae-checkpoint"

@@ -2,11 +2,11 @@
 
 Data: per episode the visuo-motor sequence x_t = [features_t, joints_t, gripper_t]
 (features from features.extract: torch integers checked against golden, host
-affine), normalized (lstm_model.Normalizer, fit on the training split).
+affine), normalized (motion.model.Normalizer, fit on the training split).
 Batches are whole episodes, padded at the end and masked.  Loss: the paper's
-alpha*Lm + beta*Ls + gamma*Lh (lstm_losses).  Adam, gradient norm clipped,
+alpha*Lm + beta*Ls + gamma*Lh (motion.losses).  Adam, gradient norm clipped,
 constant or cosine learning rate.  The gate biases start from the chrono
-initialization (lstm_model.chrono_init_) with t_max the longest training
+initialization (motion.model.chrono_init_) with t_max the longest training
 episode: without it the closed loop did not learn the task's timing.
 Same hygiene as the DCAE: fixed seeds, episode order a function of (seed,
 epoch), one atomic checkpoint per epoch with the optimizer, exact --resume,
@@ -22,23 +22,23 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from .checkpoint import load_checkpoint, resolve_model_path
-from .dataset import DemoFile
-from .distributed import pick_device
-from .errors import PbdcaeError
+from ..vision.checkpoint import load_checkpoint, resolve_model_path
+from ..data.demofile import DemoFile
+from ..common.distributed import pick_device
+from ..common.errors import PbdcaeError
 from .features import extract, model_hash
-from .lstm_checkpoint import load_lstm, save_lstm
-from .lstm_losses import paper_losses
-from .lstm_model import MotionLSTM, Normalizer, chrono_init_
-from .runlog import EpochLog, check_resume_settings, write_json_atomic
-from .train_dcae import step_lr
+from .checkpoint import load_lstm, save_lstm
+from .losses import paper_losses
+from .model import MotionLSTM, Normalizer, chrono_init_
+from ..common.runlog import EpochLog, check_resume_settings, write_json_atomic
+from ..vision.train import step_lr
 
 LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "val_joint_rmse_deg",
               "lr", "epoch_s", "wall_s"]
 RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "alpha", "beta", "gamma", "seed",
                      "hidden", "layers", "clip", "init", "joint_norm")
-INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm_model.chrono_init_) or torch's default
-JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm_model.Normalizer)
+INITS = ("chrono", "torch")            # LSTM gate biases: chrono (motion.model.chrono_init_) or torch's default
+JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (motion.model.Normalizer)
 
 
 @dataclass
@@ -118,7 +118,7 @@ def multi_step_joint_rmse(model: MotionLSTM, norm: Normalizer, seqs: list[np.nda
     """The paper's test: only x_1 given, x_2..x_N predicted by feeding predictions back.
     Returns the RMSE (degrees) over the 12 joints and all predicted steps, and the
     denormalized predictions per sequence."""
-    from .lstm_losses import multi_step_prediction
+    from .losses import multi_step_prediction
     device = device or torch.device("cpu")
     preds, sq, count = [], 0.0, 0
     js = joint_slice(n_features)

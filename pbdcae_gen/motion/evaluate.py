@@ -23,13 +23,13 @@ import os
 
 import numpy as np
 
-from .dataset import DemoFile
-from .lstm_checkpoint import load_lstm
-from .runlog import write_json_atomic
-from .show import save_figure_atomic
-from .synth.floor import held
-from .synth.kinematics import JOINT_NAMES
-from .train_lstm import joint_slice, load_sequences, multi_step_joint_rmse
+from ..data.demofile import DemoFile
+from .checkpoint import load_lstm
+from ..common.runlog import write_json_atomic
+from ..data.show import save_figure_atomic
+from ..synth.floor import held
+from ..synth.kinematics import JOINT_NAMES
+from .train import joint_slice, load_sequences, multi_step_joint_rmse
 
 FLOOR_REALIZATIONS = 32         # script draws per validation scene for the floor estimate
 
@@ -59,8 +59,8 @@ def baselines(data: str, floor_realizations: int = FLOOR_REALIZATIONS) -> dict:
 def scripted_floor(attrs: list[dict], joints: list[np.ndarray], realizations: int) -> float | None:
     """RMSE floor (deg) over the episodes, or None unless every one is a synthetic episode
     that its seed regenerates exactly."""
-    from .synth.floor import reproduces, scene_floor_sq
-    from .synth.script import NOMINAL_LENGTH
+    from ..synth.floor import reproduces, scene_floor_sq
+    from ..synth.script import NOMINAL_LENGTH
     sq, count = 0.0, 0
     for a, j in zip(attrs, joints):
         if a.get("source") != "synthetic" or "seed" not in a:

@@ -1,6 +1,6 @@
 """Hardware plan of an encoder bundle: per-layer folding (PE, SIMD), accumulator
 widths, weight ROM layout, the dataflow stages of the top function, and the
-II=1 cycle estimates.  numpy only; the C++ text is rendered by hls_project."""
+II=1 cycle estimates.  numpy only; the C++ text is rendered by hls.render."""
 from __future__ import annotations
 
 import re
@@ -10,9 +10,9 @@ import numpy as np
 
 from golden.bundle import CONV, DENSE, POOL, Bundle, Layer
 
-from .config import MAX_WORD_BITS
-from .errors import PbdcaeError
-from .folding import popcount_threshold
+from ..vision.config import MAX_WORD_BITS
+from ..common.errors import PbdcaeError
+from ..vision.threshold import popcount_threshold
 
 DEFAULT_CLOCK_MHZ = 200.0
 DEFAULT_TARGET_FPS = 100.0   # >= 30 fps with margin for stalls the II=1 count ignores

@@ -18,10 +18,10 @@ import os
 
 import numpy as np
 
-from .dataset import DemoFile
-from .errors import PbdcaeError
-from .runlog import write_json_atomic
-from .synth.scene import Demonstrator
+from ..data.demofile import DemoFile
+from ..common.errors import PbdcaeError
+from ..common.runlog import write_json_atomic
+from ..synth.scene import Demonstrator
 
 
 def rollout_seed(seed: int, i: int) -> int:

@@ -5,7 +5,7 @@
     joints, gripper = policy.step(frame, joints_now, gripper_now)
 
 frame: uint8 (H, W, 3) of any size, RGB (color="bgr" for BGR cameras, e.g. OpenCV);
-it is centre-cropped and resized to the encoder's input (preprocess.py).
+it is centre-cropped and resized to the encoder's input (data/preprocess.py).
 Encoder backends: 'torch' (the float reference: torch model in eval mode),
 'golden' (numpy bit-exact model), 'csim' (the generated HLS C++ compiled with
 g++), 'board' (the ZCU102 driver: a slot that a later issue fills).  Binary
@@ -23,9 +23,9 @@ import numpy as np
 
 from golden.lstm import LstmRuntime
 
-from .errors import PbdcaeError
-from .preprocess import to_model_input
-from .synth.kinematics import GRIPPER_NAME, JOINT_NAMES
+from ..common.errors import PbdcaeError
+from ..data.preprocess import to_model_input
+from ..synth.kinematics import GRIPPER_NAME, JOINT_NAMES
 
 BACKENDS = ("torch", "golden", "csim", "board")
 
@@ -77,9 +77,9 @@ class Policy:
     def from_run(cls, run: str, backend: str = "golden", color: str = "rgb", project: str | None = None) -> "Policy":
         """From a `train lstm` run folder (lstm.pt; the encoder it was trained on is
         loaded from the run recorded in it)."""
-        from .checkpoint import load_checkpoint
-        from .features import model_hash
-        from .lstm_checkpoint import load_lstm
+        from ..vision.checkpoint import load_checkpoint
+        from ..motion.features import model_hash
+        from ..motion.checkpoint import load_lstm
         if backend not in BACKENDS:
             raise PbdcaeError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
         model, norm, payload = load_lstm(run)
@@ -178,16 +178,16 @@ def check_pair(run: str, payload: dict, encoder, encoder_hash: str) -> None:
 # ------------------------------------------------------------ encoder backends
 def make_encoder(backend: str, encoder, project: str | None):
     if backend == "torch":
-        from .features import encode_frames
+        from ..motion.features import encode_frames
         bundle = None
         if encoder.binary_encoder:
-            from .export import model_to_bundle
+            from ..vision.export import model_to_bundle
             bundle = model_to_bundle(encoder)
         return lambda frame: encode_frames(encoder, frame[None], bundle)[0]
     if not encoder.binary_encoder:
         raise PbdcaeError(f"--backend {backend}: the {encoder.cfg.variant!r} encoder is float, it has no "
                           f"hardware path; use --backend torch")
-    from .export import model_to_bundle
+    from ..vision.export import model_to_bundle
     bundle = model_to_bundle(encoder)
     if backend == "golden":
         return _golden_encoder(bundle)
@@ -206,7 +206,7 @@ def _golden_encoder(bundle):
 
 def _csim_encoder(bundle, project):
     from golden import features
-    from .csim import CSim
+    from ..hls.csim import CSim
     sim = CSim(project)
     return lambda frame: features(bundle, sim.run_top(frame))
 
@@ -219,9 +219,9 @@ def _board_encoder():
 def _cached_project(bundle) -> str:
     """An HLS project for this encoder in the C-sim cache (generated once per bundle)."""
     import hashlib
-    from .csim import cache_dir
-    from .hls_project import write_project
-    from .hw_plan import make_plan
+    from ..hls.csim import cache_dir
+    from ..hls.render import write_project
+    from ..hls.plan import make_plan
     key = hashlib.sha256(b"".join(l.weights.tobytes() if l.weights is not None else b"" for l in bundle.layers)
                          + b"".join(l.thresholds.tobytes() for l in bundle.layers if l.thresholds is not None)
                          ).hexdigest()[:16]

@@ -6,10 +6,10 @@ import os
 
 import numpy as np
 
-from .dataset import DemoFile
-from .errors import PbdcaeError
-from .atomic import atomic_path
-from .synth.kinematics import JOINT_NAMES
+from .demofile import DemoFile
+from ..common.errors import PbdcaeError
+from ..common.atomic import atomic_path
+from ..synth.kinematics import JOINT_NAMES
 
 
 def save_figure_atomic(fig, path: str) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from .errors import PbdcaeError
+from ..common.errors import PbdcaeError
 
 VARIANTS = ("pb", "fp", "fb")   # partially binarized, full precision, fully binarized
 MAX_WORD_BITS = 4096            # widest ap_uint word the HLS code uses (AP_INT_MAX_W)

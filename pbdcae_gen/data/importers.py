@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from .dataset import DemoWriter
-from .errors import PbdcaeError
+from .demofile import DemoWriter
+from ..common.errors import PbdcaeError
 from .preprocess import to_model_input
-from .synth.kinematics import JOINT_NAMES
+from ..synth.kinematics import JOINT_NAMES
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 GRIPPER_COLUMNS = ("gripper", "r_gripper")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .config import ModelConfig
+from ..vision.config import ModelConfig
 
 LSTM_HIDDEN = 100
 LSTM_LAYERS = 2

@@ -21,7 +21,7 @@ import numpy as np
 from golden import read_bundle, run_encoder
 from golden.encoder import FrameError
 
-from .errors import PbdcaeError
+from ..common.errors import PbdcaeError
 
 _loaded: dict[str, object] = {}
 

@@ -6,8 +6,8 @@ import numpy as np
 from golden.bundle import CONV, DENSE, POOL, Bundle, Layer
 
 from .config import pooled
-from .errors import PbdcaeError
-from .folding import fold_bn_sign
+from ..common.errors import PbdcaeError
+from .threshold import fold_bn_sign
 from .model import PBDCAE
 
 

@@ -14,8 +14,8 @@ import h5py
 import numpy as np
 import torch
 
-from .dataset import DemoFile
-from .errors import PbdcaeError
+from .demofile import DemoFile
+from ..common.errors import PbdcaeError
 
 
 RAM_CACHE_BYTES = 1 << 30      # a split whose frames fit in this many bytes is held in memory

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 
-from .atomic import usual_mode
-from .errors import PbdcaeError
-from .synth.kinematics import GRIPPER_NAME, JOINT_NAMES
+from ..common.atomic import usual_mode
+from ..common.errors import PbdcaeError
+from ..synth.kinematics import GRIPPER_NAME, JOINT_NAMES
 
 FORMAT = "pbdcae-demos"
 VERSION = 1

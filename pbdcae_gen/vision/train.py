@@ -25,12 +25,12 @@ import torch.nn.functional as F
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import preset
-from .distributed import Dist, barrier, same_on_all_ranks, setup, teardown
-from .errors import PbdcaeError
-from .frame_loader import FrameDataset, stack_frames
+from ..common.distributed import Dist, barrier, same_on_all_ranks, setup, teardown
+from ..common.errors import PbdcaeError
+from ..data.loader import FrameDataset, stack_frames
 from .metrics import psnr_db, reconstruct
 from .model import PBDCAE
-from .runlog import EpochLog, check_resume_settings, write_json_atomic
+from ..common.runlog import EpochLog, check_resume_settings, write_json_atomic
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]

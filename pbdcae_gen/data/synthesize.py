@@ -10,8 +10,8 @@ import time
 
 import numpy as np
 
-from .dataset import DemoWriter
-from .synth.script import NOMINAL_LENGTH, RATE_HZ, synthesize_episode
+from .demofile import DemoWriter
+from ..synth.script import NOMINAL_LENGTH, RATE_HZ, synthesize_episode
 
 
 def episode_seed(seed: int, index: int) -> int:

@@ -13,9 +13,9 @@ import numpy as np
 
 from golden.bundle import CONV, write_bundle
 
-from . import __version__
-from .errors import PbdcaeError
-from .hw_plan import HardwarePlan, MatrixLayer
+from .. import __version__
+from ..common.errors import PbdcaeError
+from .plan import HardwarePlan, MatrixLayer
 
 PART = "xczu9eg-ffvb1156-2-e"
 PROJECT_FORMAT = "pbdcae-hls-project"
@@ -27,10 +27,10 @@ TB_STATIC = ("tb_main.cpp", "tb_api.h", "tb_common.h", "csim_binding.cpp", "sim_
 
 def hw_dir() -> Path:
     """hw/ of the source tree (editable install), else the copy inside the wheel."""
-    repo = Path(__file__).resolve().parent.parent / "hw"
+    repo = Path(__file__).resolve().parents[2] / "hw"
     if (repo / "hls_templates").is_dir():
         return repo
-    return Path(__file__).resolve().parent / "_hw"
+    return Path(__file__).resolve().parents[1] / "_hw"
 
 
 def _env() -> jinja2.Environment:

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .checkpoint import atomic_torch_save, read_payload, resolve_run_file
-from .errors import PbdcaeError
-from .lstm_model import MotionLSTM, Normalizer
+from ..vision.checkpoint import atomic_torch_save, read_payload, resolve_run_file
+from ..common.errors import PbdcaeError
+from .model import MotionLSTM, Normalizer
 
 LSTM_FORMAT = "pbdcae-lstm"
 LSTM_VERSION = 1

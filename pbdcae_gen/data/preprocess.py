@@ -10,7 +10,7 @@ import torch
 import torch.nn.functional as F
 from PIL import Image
 
-from .errors import PbdcaeError
+from ..common.errors import PbdcaeError
 
 
 def center_crop_box(h: int, w: int, out_h: int, out_w: int) -> tuple[int, int, int, int]:

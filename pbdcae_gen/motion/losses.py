@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .lstm_model import MotionLSTM, state_vector
+from .model import MotionLSTM, state_vector
 
 PAPER_WEIGHTS = (0.1, 1.0, 0.1)       # alpha, beta, gamma
 

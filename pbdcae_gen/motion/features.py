@@ -18,10 +18,10 @@ import os
 import numpy as np
 import torch
 
-from .atomic import atomic_path
-from .dataset import DemoFile
-from .errors import PbdcaeError
-from .model import PBDCAE, frames_to_tensor
+from ..common.atomic import atomic_path
+from ..data.demofile import DemoFile
+from ..common.errors import PbdcaeError
+from ..vision.model import PBDCAE, frames_to_tensor
 
 
 def model_hash(model: PBDCAE) -> str:
@@ -68,7 +68,7 @@ def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, pr
     from tqdm import tqdm
     bundle = None
     if model.binary_encoder:
-        from .export import model_to_bundle
+        from ..vision.export import model_to_bundle
         bundle = model_to_bundle(model)
     st = os.stat(data)
     key = hashlib.sha256(f"{model_hash(model)}:{st.st_size}:{st.st_mtime_ns}".encode()).hexdigest()[:20]

@@ -1,0 +1,1 @@
+"""Pieces every concern uses: error type, atomic writes, run logs, distributed setup."""

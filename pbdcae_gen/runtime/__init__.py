@@ -1,0 +1,1 @@
+"""The policy at run time: Policy (frame -> joints) with its encoder backends, and the closed-loop rollout."""
