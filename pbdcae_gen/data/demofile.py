@@ -23,7 +23,7 @@ import numpy as np
 
 from ..common.atomic import usual_mode
 from ..common.errors import PbdcaeError
-from ..synth.kinematics import GRIPPER_NAME, JOINT_NAMES
+from ..robot import GRIPPER_NAME, JOINT_NAMES
 
 FORMAT = "pbdcae-demos"
 VERSION = 1

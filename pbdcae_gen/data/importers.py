@@ -30,7 +30,7 @@ from PIL import Image, UnidentifiedImageError
 from .demofile import DemoWriter
 from ..common.errors import PbdcaeError
 from .preprocess import to_model_input
-from ..synth.kinematics import JOINT_NAMES
+from ..robot import JOINT_NAMES
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 GRIPPER_COLUMNS = ("gripper", "r_gripper")

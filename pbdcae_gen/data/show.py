@@ -9,7 +9,7 @@ import numpy as np
 from .demofile import DemoFile
 from ..common.errors import PbdcaeError
 from ..common.atomic import atomic_path
-from ..synth.kinematics import JOINT_NAMES
+from ..robot import JOINT_NAMES
 
 
 def save_figure_atomic(fig, path: str) -> None:

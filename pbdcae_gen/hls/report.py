@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..robot import MOTOR_DIMS
 from ..vision.config import ModelConfig
 
 LSTM_HIDDEN = 100
 LSTM_LAYERS = 2
-MOTOR_DIMS = 13            # 12 joint angles + 1 gripper command
 
 
 @dataclass

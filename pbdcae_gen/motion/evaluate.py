@@ -28,8 +28,8 @@ from .checkpoint import load_lstm
 from ..common.runlog import write_json_atomic
 from ..data.show import save_figure_atomic
 from ..synth.floor import held
-from ..synth.kinematics import JOINT_NAMES
-from .train import joint_slice, load_sequences, multi_step_joint_rmse
+from ..robot import JOINT_NAMES, NUM_JOINTS, gripper_index, joint_slice
+from .train import load_sequences, multi_step_joint_rmse
 
 FLOOR_REALIZATIONS = 32         # script draws per validation scene for the floor estimate
 
@@ -43,7 +43,7 @@ def baselines(data: str, floor_realizations: int = FLOOR_REALIZATIONS) -> dict:
         val_attrs = [demos.attrs(n) for n in demos.names("val")]
     t_max = max(len(j) for j in train + val)
     train_held = held(train, t_max)
-    predictions = {"mean_posture": lambda n: np.broadcast_to(np.concatenate(train).mean(0), (n, 12)),
+    predictions = {"mean_posture": lambda n: np.broadcast_to(np.concatenate(train).mean(0), (n, NUM_JOINTS)),
                    "mean_trajectory": lambda n: train_held.mean(0)[:n]}
     out = {}
     for name, predict in predictions.items():
@@ -85,7 +85,8 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
         rmse, preds = multi_step_joint_rmse(model, norm, val, nf)
         js = joint_slice(nf)
         mae = float(np.mean(np.concatenate([np.abs(p[1:, js] - s[1:, js]).ravel() for p, s in zip(preds, val)])))
-        g_rmse = math.sqrt(float(np.mean(np.concatenate([(p[1:, nf + 12] - s[1:, nf + 12]) ** 2
+        gi = gripper_index(nf)
+        g_rmse = math.sqrt(float(np.mean(np.concatenate([(p[1:, gi] - s[1:, gi]) ** 2
                                                           for p, s in zip(preds, val)]))))
         key = payload["encoder"]["variant"]
         key = key if key not in results else f"{key}:{r}"

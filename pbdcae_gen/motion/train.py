@@ -30,6 +30,7 @@ from .features import extract, model_hash
 from .checkpoint import load_lstm, save_lstm
 from .losses import paper_losses
 from .model import MotionLSTM, Normalizer, chrono_init_
+from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
 from ..common.runlog import EpochLog, check_resume_settings, write_json_atomic
 from ..vision.train import step_lr
 
@@ -108,10 +109,6 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True):
     return model, meta, split
 
 
-def joint_slice(n_features: int) -> slice:
-    return slice(n_features, n_features + 12)
-
-
 @torch.no_grad()
 def multi_step_joint_rmse(model: MotionLSTM, norm: Normalizer, seqs: list[np.ndarray], n_features: int,
                           device=None) -> tuple[float, list[np.ndarray]]:
@@ -157,10 +154,10 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
     train_seqs = [x for _, x in split["train"]]
     val_seqs = [x for _, x in split["val"]] or train_seqs[:1]
     norm = Normalizer.fit(train_seqs, (joint_slice(nf),) if s.joint_norm == "pooled" else ())
-    dims = {"features": nf, "joints": 12, "gripper": 1, "hidden": s.hidden, "layers": s.layers}
+    dims = {"features": nf, "joints": NUM_JOINTS, "gripper": NUM_GRIPPERS, "hidden": s.hidden, "layers": s.layers}
     encoder = encoder_record(s.encoder, enc, enc_meta)
     torch.manual_seed(s.seed)
-    model = MotionLSTM(nf + 13, s.hidden, s.layers)
+    model = MotionLSTM(nf + MOTOR_DIMS, s.hidden, s.layers)
     if s.init == "chrono":
         chrono_init_(model, max(3, max(len(x) for x in train_seqs)))     # 3: the smallest t_max it takes
     model = model.to(device)

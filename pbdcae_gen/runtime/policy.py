@@ -1,4 +1,4 @@
-"""The policy runtime: camera frame -> 12 joint angles + gripper command, one step at a time.
+"""The policy runtime: camera frame -> joint angles + gripper command (robot.py), one step at a time.
 
     policy = Policy.from_run("runs/pb-lstm", backend="golden")
     policy.reset()                                    # between episodes
@@ -25,7 +25,7 @@ from golden.lstm import LstmRuntime
 
 from ..common.errors import PbdcaeError
 from ..data.preprocess import to_model_input
-from ..synth.kinematics import GRIPPER_NAME, JOINT_NAMES
+from ..robot import GRIPPER_NAME, JOINT_NAMES, gripper_index, joint_slice
 
 BACKENDS = ("torch", "golden", "csim", "board")
 
@@ -154,10 +154,10 @@ class Policy:
         self.timing["encoder"] += t2 - t1
         self.timing["lstm"] += t3 - t2
         self.timing["steps"] += 1
-        cmd = y[self.nf:self.nf + 12].copy()
+        cmd = y[joint_slice(self.nf)].copy()
         if self.max_joint_step_deg > 0:
             cmd = j + np.clip(cmd - j, -self.max_joint_step_deg, self.max_joint_step_deg)
-        return cmd, float(y[self.nf + 12])
+        return cmd, float(y[gripper_index(self.nf)])
 
 
 def check_pair(run: str, payload: dict, encoder, encoder_hash: str) -> None:

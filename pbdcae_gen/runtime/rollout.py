@@ -21,6 +21,7 @@ import numpy as np
 from ..data.demofile import DemoFile
 from ..common.errors import PbdcaeError
 from ..common.runlog import write_json_atomic
+from ..robot import NUM_JOINTS
 from ..synth.scene import Demonstrator
 
 
@@ -81,8 +82,8 @@ def replay(policy, data: str, episode) -> dict:
         j, g = policy.step(frames[t], joints[t], float(grip[t, 0]))
         preds.append(np.concatenate([j, [g]]))
     preds = np.array(preds)
-    err = preds[:, :12] - joints[1:]
+    err = preds[:, :NUM_JOINTS] - joints[1:]
     return {"episode": ep.name, "steps": ep.length - 1, "joint_rmse_deg": float(np.sqrt(np.mean(err ** 2))),
-            "gripper_rmse": float(np.sqrt(np.mean((preds[:, 12] - grip[1:, 0]) ** 2))),
+            "gripper_rmse": float(np.sqrt(np.mean((preds[:, NUM_JOINTS] - grip[1:, 0]) ** 2))),
             "timing_ms": {k: 1e3 * v / max(policy.timing["steps"], 1) for k, v in policy.timing.items()
                           if k != "steps"}}

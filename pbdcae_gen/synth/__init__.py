@@ -6,7 +6,7 @@ render.py:     head camera and rasterization
 scene.py:      Demonstrator, the step API (joints + gripper -> frame, towel state)
 script.py:     scripted, operator-like demonstrations
 """
-from .kinematics import JOINT_NAMES, GRIPPER_NAME
+from ..robot import GRIPPER_NAME, JOINT_NAMES
 from .scene import Demonstrator, SceneParams
 from .script import scripted_commands, synthesize_episode
 

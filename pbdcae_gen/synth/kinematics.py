@@ -2,7 +2,7 @@
 
 World frame: origin on the table top at the robot's edge, x forward (away from
 the robot), y to the robot's left, z up; metres.  Joint angles in degrees,
-per arm in this order (the recorded order: right arm, then left arm):
+per arm in this order (the recorded order of robot.JOINT_NAMES: right arm, then left arm):
 
   shoulder_yaw   about z            (positive turns the arm to the left)
   shoulder_pitch about the arm's y  (positive lowers the upper arm)
@@ -16,10 +16,6 @@ The tip is the point between the finger tips, LINK_HAND beyond the wrist.
 from __future__ import annotations
 
 import numpy as np
-
-ARM_JOINTS = ("shoulder_yaw", "shoulder_pitch", "elbow_pitch", "wrist_roll", "wrist_pitch", "hand_roll")
-JOINT_NAMES = tuple(f"r_{j}" for j in ARM_JOINTS) + tuple(f"l_{j}" for j in ARM_JOINTS)
-GRIPPER_NAME = "r_gripper"          # 0 = open, 1 = closed (the paper records the right gripper only)
 
 LINK_UPPER = 0.37
 LINK_FORE = 0.36

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..common.errors import PbdcaeError
-from .kinematics import JOINT_NAMES, both_arms, inverse
+from ..robot import JOINT_NAMES
+from .kinematics import both_arms, inverse
 from .render import Camera, Painter, render_background
 from .towel import Towel
 
