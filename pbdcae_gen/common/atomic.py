@@ -2,6 +2,7 @@
 beside it, then rename.  The one place for that pattern."""
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from contextlib import contextmanager
@@ -30,3 +31,15 @@ def atomic_path(path: str, prefix: str = ".tmp-", suffix: str = ""):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def write_json_atomic(path: str, data, sort_keys: bool = True) -> None:
+    with atomic_path(path, suffix=".json") as tmp, open(tmp, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=sort_keys)
+        f.write("\n")
+
+
+def save_figure_atomic(fig, path: str) -> None:
+    """A matplotlib figure as PNG."""
+    with atomic_path(path, prefix=".fig-", suffix=".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)

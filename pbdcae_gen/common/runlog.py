@@ -11,12 +11,6 @@ from .atomic import atomic_path
 from .errors import PbdcaeError
 
 
-def write_json_atomic(path: str, data, sort_keys: bool = True) -> None:
-    with atomic_path(path, suffix=".json") as tmp, open(tmp, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=sort_keys)
-        f.write("\n")
-
-
 def check_resume_settings(run_dir: str, settings: dict, must_match: tuple) -> None:
     path = os.path.join(run_dir, "run.json")
     if not os.path.isfile(path):

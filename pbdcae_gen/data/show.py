@@ -8,13 +8,8 @@ import numpy as np
 
 from .demofile import DemoFile
 from ..common.errors import PbdcaeError
-from ..common.atomic import atomic_path
+from ..common.atomic import save_figure_atomic
 from ..robot import JOINT_NAMES
-
-
-def save_figure_atomic(fig, path: str) -> None:
-    with atomic_path(path, prefix=".fig-", suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
 
 
 def show_episode(data: str, episode: str, output: str, frames: int = 16) -> str:

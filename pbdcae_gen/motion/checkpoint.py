@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..vision.checkpoint import atomic_torch_save, read_payload, resolve_run_file
+from ..common.checkpoint_io import atomic_torch_save, read_payload, resolve_run_file
 from ..common.errors import PbdcaeError
 from .model import MotionLSTM, Normalizer
 

@@ -25,8 +25,7 @@ import numpy as np
 
 from ..data.demofile import DemoFile
 from .checkpoint import load_lstm
-from ..common.runlog import write_json_atomic
-from ..data.show import save_figure_atomic
+from ..common.atomic import save_figure_atomic, write_json_atomic
 from ..synth.floor import held
 from ..robot import JOINT_NAMES, NUM_JOINTS, gripper_index, joint_slice
 from .train import load_sequences, multi_step_joint_rmse

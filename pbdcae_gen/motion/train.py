@@ -31,8 +31,8 @@ from .checkpoint import load_lstm, save_lstm
 from .losses import paper_losses
 from .model import MotionLSTM, Normalizer, chrono_init_
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
-from ..common.runlog import EpochLog, check_resume_settings, write_json_atomic
-from ..vision.train import step_lr
+from ..common.runlog import EpochLog
+from ..common.training import check_common_settings, check_run_start, scheduled_lr, write_run_settings
 
 LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "val_joint_rmse_deg",
               "lr", "epoch_s", "wall_s"]
@@ -130,13 +130,11 @@ def multi_step_joint_rmse(model: MotionLSTM, norm: Normalizer, seqs: list[np.nda
 
 
 def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
+    check_common_settings(s)
+    if s.val_every < 1 or not s.clip > 0:
+        raise PbdcaeError(f"--val-every must be >= 1 (got {s.val_every}) and --clip > 0 (got {s.clip})")
     if s.threads:
         torch.set_num_threads(s.threads)
-    if s.epochs < 1 or s.batch_size < 1 or s.lr <= 0:
-        raise PbdcaeError("--epochs and --batch-size must be >= 1 and --lr > 0")
-    if s.lr_schedule not in ("constant", "cosine") or not 0 <= s.lr_min <= s.lr:
-        raise PbdcaeError(f"--lr-schedule must be constant or cosine (got {s.lr_schedule!r}) "
-                          f"and 0 <= --lr-min <= --lr (got {s.lr_min})")
     if s.init not in INITS or s.joint_norm not in JOINT_NORMS:
         raise PbdcaeError(f"--init must be one of {INITS} (got {s.init!r}), "
                           f"--joint-norm one of {JOINT_NORMS} (got {s.joint_norm!r})")
@@ -144,11 +142,7 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
     s.encoder = os.path.abspath(resolve_model_path(s.encoder))
     ckpt = os.path.join(s.output, "lstm.pt")
     settings = asdict(s)
-    if s.resume:
-        check_resume_settings(s.output, settings,
-                              RESUME_MUST_MATCH + (("epochs",) if s.lr_schedule == "cosine" else ()))
-    elif os.path.exists(ckpt) and not s.force:
-        raise PbdcaeError(f"{ckpt}: already exists (use --resume to continue the run or --force to restart)")
+    check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
     enc, enc_meta, split = load_sequences(s.encoder, s.data, s.progress)
     nf = enc.cfg.feature_size
     train_seqs = [x for _, x in split["train"]]
@@ -175,13 +169,15 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
         opt.load_state_dict(payload["train_state"]["optimizer"])
         state.update({k: payload["train_state"][k] for k in state})
     else:
-        os.makedirs(s.output, exist_ok=True)
-        write_json_atomic(os.path.join(s.output, "run.json"), settings)
+        write_run_settings(s, settings)
     log = EpochLog(s.output, LOG_FIELDS, state["global_step"] if s.resume else None)
     z_train = [norm.encode(x) for x in train_seqs]
     weights = {"alpha": s.alpha, "beta": s.beta, "gamma": s.gamma}
     t0, wall0, steps_this_call, row = time.time(), state["wall_s"], 0, {}
     total_steps = s.epochs * math.ceil(len(z_train) / s.batch_size)
+
+    def lr_at(step: int) -> float:
+        return scheduled_lr(s.lr, s.lr_min, s.lr_schedule, step, total_steps)
     from tqdm import tqdm
     bar = tqdm(total=s.epochs, initial=state["epoch"], desc="lstm", unit="epoch", disable=not s.progress)
     while state["epoch"] < s.epochs:
@@ -194,7 +190,7 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
         for i in range(0, len(order), s.batch_size):
             x, mask = pad_batch([z_train[k] for k in order[i:i + s.batch_size]])
             for group in opt.param_groups:
-                group["lr"] = step_lr(s, state["global_step"], total_steps)
+                group["lr"] = lr_at(state["global_step"])
             losses = paper_losses(model, x.to(device), mask.to(device), (s.alpha, s.beta, s.gamma))
             opt.zero_grad(set_to_none=True)
             losses.total.backward()
@@ -219,7 +215,7 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
         row = {"epoch": state["epoch"], "global_step": state["global_step"], "loss": round(m[0], 6),
                "loss_multi": round(m[1], 6), "loss_single": round(m[2], 6), "loss_state": round(m[3], 6),
                "val_joint_rmse_deg": "" if math.isnan(val) else round(val, 4),
-               "lr": step_lr(s, state["global_step"], total_steps),
+               "lr": lr_at(state["global_step"]),
                "epoch_s": round(time.time() - te, 3), "wall_s": round(state["wall_s"], 1)}
         log.row(row)
         bar.update(1)

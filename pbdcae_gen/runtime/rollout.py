@@ -20,7 +20,7 @@ import numpy as np
 
 from ..data.demofile import DemoFile
 from ..common.errors import PbdcaeError
-from ..common.runlog import write_json_atomic
+from ..common.atomic import write_json_atomic
 from ..robot import NUM_JOINTS
 from ..synth.scene import Demonstrator
 

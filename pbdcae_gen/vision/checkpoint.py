@@ -3,17 +3,11 @@ refuses any pickle that would execute code, then checked against the
 architecture that its config describes."""
 from __future__ import annotations
 
-import os
-import pickle
-import re
-import warnings
-import zipfile
-
 import torch
 
-from ..common.atomic import atomic_path
-from .config import ModelConfig
+from ..common.checkpoint_io import atomic_torch_save, read_payload, resolve_run_file
 from ..common.errors import PbdcaeError
+from .config import ModelConfig
 from .model import PBDCAE
 
 CHECKPOINT_FORMAT = "pbdcae-checkpoint"
@@ -37,52 +31,16 @@ def save_checkpoint(model: PBDCAE, path: str, meta: dict | None = None, train_st
     atomic_torch_save(payload, path)
 
 
-def atomic_torch_save(payload, path: str) -> None:
-    with atomic_path(path, prefix=".ckpt-", suffix=".pt") as tmp:
-        torch.save(payload, tmp)
-
-
-def resolve_run_file(path: str, name: str, what: str) -> str:
-    """A run folder stands for its checkpoint file `name`."""
-    if os.path.isdir(path):
-        inner = os.path.join(path, name)
-        if not os.path.isfile(inner):
-            raise PbdcaeError(f"{path}: a folder without {name} (expected {what})")
-        return inner
-    return path
-
-
 def resolve_model_path(path: str) -> str:
     """A `train dcae` run folder stands for its model.pt."""
     return resolve_run_file(path, "model.pt", "a training run folder or a checkpoint")
-
-
-def read_payload(path: str, fmt: str = CHECKPOINT_FORMAT) -> dict:
-    """The checkpoint's dict, loaded as data only; its 'format' must be `fmt`."""
-    if not os.path.isfile(path):
-        raise PbdcaeError(f"{path}: no such file")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")      # torch's pickle-protocol notes are not for the user
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as exc:
-        detail = next((ln.strip() for ln in str(exc).splitlines() if "GLOBAL" in ln), "")
-        detail = re.sub(r"\s*was not an allowed global.*", "", detail)
-        raise PbdcaeError(f"{path}: refused, the pickle holds more than plain data and could execute code "
-                          f"(expected a pbdcae checkpoint){': ' + detail if detail else ''}") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
-        raise PbdcaeError(f"{path}: not a checkpoint torch can read as data ({str(exc).splitlines()[0][:160]})") from None
-    if not isinstance(payload, dict) or payload.get("format") != fmt:
-        raise PbdcaeError(f"{path}: not a {fmt} file (expected a dict with format={fmt!r}, "
-                          f"found {payload.get('format') if isinstance(payload, dict) else type(payload).__name__!r})")
-    return payload
 
 
 def load_checkpoint(path: str, with_payload: bool = False):
     """Returns (model in eval mode, meta) [+ the raw payload].  Every problem is a
     PbdcaeError naming path and field.  A run folder means its model.pt."""
     path = resolve_model_path(path)
-    payload = read_payload(path)
+    payload = read_payload(path, CHECKPOINT_FORMAT)
     if payload.get("version") != CHECKPOINT_VERSION:
         raise PbdcaeError(f"{path}: checkpoint version {payload.get('version')!r}, expected {CHECKPOINT_VERSION}")
     if not isinstance(payload.get("config"), dict):

@@ -15,8 +15,7 @@ from .checkpoint import load_checkpoint
 from ..data.demofile import DemoFile
 from ..common.errors import PbdcaeError
 from .metrics import psnr_db, reconstruct
-from ..common.runlog import write_json_atomic
-from ..data.show import save_figure_atomic
+from ..common.atomic import save_figure_atomic, write_json_atomic
 
 
 def validation_frames(data: str, height: int, width: int, max_frames: int) -> tuple[np.ndarray, list]:

@@ -30,7 +30,8 @@ from ..common.errors import PbdcaeError
 from ..data.loader import FrameDataset, stack_frames
 from .metrics import psnr_db, reconstruct
 from .model import PBDCAE
-from ..common.runlog import EpochLog, check_resume_settings, write_json_atomic
+from ..common.runlog import EpochLog
+from ..common.training import check_common_settings, check_run_start, scheduled_lr, write_run_settings
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
@@ -68,11 +69,7 @@ def epoch_order(seed: int, epoch: int, n: int, frames_per_epoch: int) -> np.ndar
 
 
 def step_lr(s: TrainSettings, global_step: int, total_steps: int) -> float:
-    """The learning rate of a step: a function of the step alone, so --resume continues it exactly."""
-    if s.lr_schedule == "constant":
-        return s.lr
-    t = min(global_step / max(total_steps, 1), 1.0)
-    return s.lr_min + 0.5 * (s.lr - s.lr_min) * (1.0 + math.cos(math.pi * t))
+    return scheduled_lr(s.lr, s.lr_min, s.lr_schedule, global_step, total_steps)
 
 
 def rank_batches(order: np.ndarray, batch_size: int, d: Dist) -> list[np.ndarray]:
@@ -97,22 +94,15 @@ def train(s: TrainSettings, stop_after_steps: int = 0) -> dict:
 
 def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
     s.world_size = d.world
+    check_common_settings(s, min_batch=2)            # batch norm needs two frames
+    if s.workers < 0 or s.frames_per_epoch < 0 or s.val_frames < 1 or s.checkpoint_every < 0:
+        raise PbdcaeError("--workers, --frames-per-epoch and --checkpoint-every must be >= 0, --val-frames >= 1")
     if s.threads:
         torch.set_num_threads(s.threads)
-    if s.epochs < 1 or s.batch_size < 2 or s.lr <= 0:
-        raise PbdcaeError("--epochs must be >= 1, --batch-size >= 2 and --lr > 0")
-    if s.lr_schedule not in ("constant", "cosine") or not 0 <= s.lr_min <= s.lr:
-        raise PbdcaeError(f"--lr-schedule must be constant or cosine (got {s.lr_schedule!r}) "
-                          f"and 0 <= --lr-min <= --lr (got {s.lr_min})")
     cfg = preset(s.preset, s.variant)
     ckpt_path = os.path.join(s.output, "model.pt")
     settings = asdict(s)
-    if s.resume:
-        # a cosine schedule spans the run's epochs: more epochs would bend the part already trained
-        check_resume_settings(s.output, settings,
-                              RESUME_MUST_MATCH + (("epochs",) if s.lr_schedule == "cosine" else ()))
-    elif os.path.exists(ckpt_path) and not s.force:
-        raise PbdcaeError(f"{ckpt_path}: already exists (use --resume to continue the run or --force to restart)")
+    check_run_start(s, ckpt_path, settings, RESUME_MUST_MATCH)
 
     train_set = FrameDataset(s.data, "train", cfg.height, cfg.width)
     val_set = FrameDataset(s.data, "val", cfg.height, cfg.width, max_frames=s.val_frames)
@@ -142,8 +132,7 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
                                   f"{s.preset} variant {s.variant}")
             model.load_state_dict(start.state_dict())
         if d.main:
-            os.makedirs(s.output, exist_ok=True)
-            write_json_atomic(os.path.join(s.output, "run.json"), settings)
+            write_run_settings(s, settings)
     barrier(d)
 
     net = model

@@ -1,0 +1,51 @@
+"""Checkpoint files as data: written atomically with torch.save, read with
+torch.load(weights_only=True), which refuses any pickle that would execute code.
+The DCAE (vision.checkpoint) and LSTM (motion.checkpoint) formats build on these."""
+from __future__ import annotations
+
+import os
+import pickle
+import re
+import warnings
+import zipfile
+
+import torch
+
+from .atomic import atomic_path
+from .errors import PbdcaeError
+
+
+def atomic_torch_save(payload, path: str) -> None:
+    with atomic_path(path, prefix=".ckpt-", suffix=".pt") as tmp:
+        torch.save(payload, tmp)
+
+
+def resolve_run_file(path: str, name: str, what: str) -> str:
+    """A run folder stands for its checkpoint file `name`."""
+    if os.path.isdir(path):
+        inner = os.path.join(path, name)
+        if not os.path.isfile(inner):
+            raise PbdcaeError(f"{path}: a folder without {name} (expected {what})")
+        return inner
+    return path
+
+
+def read_payload(path: str, fmt: str) -> dict:
+    """The checkpoint's dict, loaded as data only; its 'format' must be `fmt`."""
+    if not os.path.isfile(path):
+        raise PbdcaeError(f"{path}: no such file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # torch's pickle-protocol notes are not for the user
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        detail = next((ln.strip() for ln in str(exc).splitlines() if "GLOBAL" in ln), "")
+        detail = re.sub(r"\s*was not an allowed global.*", "", detail)
+        raise PbdcaeError(f"{path}: refused, the pickle holds more than plain data and could execute code "
+                          f"(expected a pbdcae checkpoint){': ' + detail if detail else ''}") from None
+    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
+        raise PbdcaeError(f"{path}: not a checkpoint torch can read as data ({(str(exc).splitlines() or [type(exc).__name__])[0][:160]})") from None
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise PbdcaeError(f"{path}: not a {fmt} file (expected a dict with format={fmt!r}, "
+                          f"found {payload.get('format') if isinstance(payload, dict) else type(payload).__name__!r})")
+    return payload

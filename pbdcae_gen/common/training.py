@@ -1,0 +1,57 @@
+"""What the two trainers (vision.train, motion.train) share: the checks of their
+common settings, the learning-rate schedule, and how a run folder is started
+or resumed."""
+from __future__ import annotations
+
+import math
+import os
+
+from .errors import PbdcaeError
+from .atomic import write_json_atomic
+from .runlog import check_resume_settings
+
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def check_common_settings(s, min_batch: int = 1) -> None:
+    """epochs, batch_size, lr, lr_schedule, lr_min, seed, threads of a settings dataclass."""
+    if s.epochs < 1:
+        raise PbdcaeError(f"--epochs {s.epochs}: expected >= 1")
+    if s.batch_size < min_batch:
+        raise PbdcaeError(f"--batch-size {s.batch_size}: expected >= {min_batch}")
+    if not s.lr > 0:
+        raise PbdcaeError(f"--lr {s.lr}: expected > 0")
+    if s.lr_schedule not in LR_SCHEDULES:
+        raise PbdcaeError(f"--lr-schedule {s.lr_schedule!r}: expected one of {', '.join(LR_SCHEDULES)}")
+    if not 0 <= s.lr_min <= s.lr:
+        raise PbdcaeError(f"--lr-min {s.lr_min}: expected 0 <= --lr-min <= --lr ({s.lr})")
+    if s.seed < 0:
+        raise PbdcaeError(f"--seed {s.seed}: expected >= 0")
+    if s.threads < 0:
+        raise PbdcaeError(f"--threads {s.threads}: expected >= 0 (0: torch's default)")
+
+
+def scheduled_lr(lr: float, lr_min: float, schedule: str, step: int, total_steps: int) -> float:
+    """The learning rate of a step: a function of the step alone, so --resume continues it exactly.
+    constant: lr; cosine: lr -> lr_min over total_steps, per step."""
+    if schedule == "constant":
+        return lr
+    t = min(step / max(total_steps, 1), 1.0)
+    return lr_min + 0.5 * (lr - lr_min) * (1.0 + math.cos(math.pi * t))
+
+
+def check_run_start(s, checkpoint: str, settings: dict, must_match: tuple) -> None:
+    """--resume: the run folder's run.json must agree with `settings` on `must_match` (and on
+    epochs under a cosine schedule, which spans the run's epochs: more epochs would bend the
+    part already trained).  Otherwise an existing checkpoint needs --force."""
+    if s.resume:
+        check_resume_settings(s.output, settings, must_match + (("epochs",) if s.lr_schedule == "cosine" else ()))
+        return
+    if os.path.exists(checkpoint) and not s.force:
+        raise PbdcaeError(f"{checkpoint}: already exists (use --resume to continue the run or --force to restart)")
+
+
+def write_run_settings(s, settings: dict) -> None:
+    """run.json of a new run: the settings a later --resume must agree with."""
+    os.makedirs(s.output, exist_ok=True)
+    write_json_atomic(os.path.join(s.output, "run.json"), settings)
