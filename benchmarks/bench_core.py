@@ -33,7 +33,7 @@ def main() -> None:
     from pbdcae_gen.hls import csim
     from pbdcae_gen.vision.config import preset
     from pbdcae_gen.vision.export import model_to_bundle
-    from pbdcae_gen.hls.render import write_project
+    from pbdcae_gen.hls.project import write_project
     from pbdcae_gen.hls.plan import make_plan
     from pbdcae_gen.vision.random_model import random_model
     from pbdcae_gen.hls.vectors import test_frames

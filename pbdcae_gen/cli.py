@@ -13,25 +13,6 @@ from pathlib import Path
 from .common.errors import PbdcaeError
 
 
-def _load_bundle_or_checkpoint(path: str):
-    """(bundle, source description).  A .pbb bundle is read without torch."""
-    import zipfile
-    from golden import read_bundle
-    from .vision.checkpoint import resolve_model_path
-    path = resolve_model_path(path)
-    p = Path(path)
-    if not p.is_file():
-        raise PbdcaeError(f"{path}: no such file")
-    if zipfile.is_zipfile(p):
-        with zipfile.ZipFile(p) as zf:
-            if "manifest.json" in zf.namelist():
-                return read_bundle(path), p.name
-    from .vision.checkpoint import load_checkpoint
-    from .vision.export import model_to_bundle
-    model, meta = load_checkpoint(path)
-    return model_to_bundle(model, {"checkpoint": p.name, **{k: v for k, v in meta.items() if isinstance(v, (str, int, float))}}), p.name
-
-
 def _plan(bundle, args):
     from .hls.plan import make_plan, parse_fold_overrides
     if args.clock_mhz <= 0 or args.target_fps <= 0:
@@ -53,28 +34,10 @@ def cmd_init(args) -> None:
     print(f"wrote {out}: preset {args.preset}, variant {args.variant}, random weights and BN statistics (seed {args.seed})")
 
 
-def _config_of(path: str):
-    """Config of a checkpoint, or of a bundle (its recorded config)."""
-    import zipfile
-    from .vision.checkpoint import resolve_model_path
-    from .vision.config import ModelConfig
-    path = resolve_model_path(path)
-    p = Path(path)
-    if zipfile.is_zipfile(p):
-        with zipfile.ZipFile(p) as zf:
-            if "manifest.json" in zf.namelist():
-                from golden import read_bundle
-                b = read_bundle(path)
-                return ModelConfig.from_dict(b.source.get("preset_config", {}), where=f"{path}: source.preset_config"), b
-    from .vision.checkpoint import load_checkpoint
-    from .vision.export import model_to_bundle
-    model, _ = load_checkpoint(path)
-    return model.cfg, (model_to_bundle(model) if model.binary_encoder else None)
-
-
 def cmd_report(args) -> None:
     from .hls.report import estimate_table, table_one
-    cfg, bundle = _config_of(args.model)
+    from .artefacts import open_model_config
+    cfg, bundle = open_model_config(args.model)
     print(f"Table I for {args.model} ({cfg.height}x{cfg.width}x3, conv {list(cfg.conv_channels)}, "
           f"fc {list(cfg.fc_widths)}, features {cfg.feature_size}, variant {cfg.variant})")
     print(table_one(cfg))
@@ -83,38 +46,17 @@ def cmd_report(args) -> None:
         print(estimate_table(_plan(bundle, args)))
 
 
-def _policy_host_files(lstm_run: str):
-    """(encoder checkpoint path, {relative path: bytes}) for exporting an LSTM run as one deployable folder."""
-    import json
-    from .vision.checkpoint import load_checkpoint
-    from .motion.features import model_hash
-    from .motion.checkpoint import load_lstm
-    from .runtime.policy import check_pair, npz_bytes, policy_arrays
-    model, norm, payload = load_lstm(lstm_run)
-    enc_path = payload["encoder"]["run"]
-    if not Path(enc_path).exists():
-        raise PbdcaeError(f"{lstm_run}: its encoder {enc_path!r} is missing")
-    encoder, _ = load_checkpoint(enc_path)
-    check_pair(lstm_run, payload, encoder, model_hash(encoder))
-    arrays = policy_arrays(model, norm, payload["encoder"], payload["dims"])
-    info = json.loads(str(arrays["policy_json"]))
-    return enc_path, {"host/lstm.npz": npz_bytes(arrays),
-                      "host/policy.json": (json.dumps(info, indent=2) + "\n").encode()}
-
-
-def _is_lstm_run(path: str) -> bool:
-    p = Path(path)
-    return (p.is_dir() and (p / "lstm.pt").is_file()) or (p.is_file() and p.name == "lstm.pt")
-
-
 def cmd_export(args) -> None:
-    from .hls.render import write_project
+    from .artefacts import LSTM_RUN, identify, open_encoder, open_lstm_run
+    from .hls.project import write_project
     from .hls.report import estimate_table
     from .hls.vectors import test_frames
-    extra, model_path = None, args.model
-    if _is_lstm_run(args.model):
-        model_path, extra = _policy_host_files(args.model)
-    bundle, source = _load_bundle_or_checkpoint(model_path)
+    from .runtime.policy import host_files
+    extra, encoder = None, args.model
+    if identify(args.model) == LSTM_RUN:          # the encoder it was trained on, plus the host/ files
+        run = open_lstm_run(args.model)
+        extra, encoder = host_files(run.host_arrays()), run.encoder_path
+    bundle, source = open_encoder(encoder)
     plan = _plan(bundle, args)
     h, w, _ = bundle.input_shape
     if args.vectors < 1:
@@ -128,14 +70,11 @@ def cmd_export(args) -> None:
 
 
 def cmd_csim(args) -> None:
+    from .artefacts import open_project
     from .hls import csim
     from .hls.vectors import test_frames
-    import json
     project = Path(args.project)
-    if not (project / "project.json").is_file():
-        raise PbdcaeError(f"{project}: not a generated HLS project (no project.json)")
-    man = json.loads((project / "project.json").read_text())
-    h, w, _ = man["input_shape"]
+    h, w, _ = open_project(project)["input_shape"]
     if args.frames < 1:
         raise PbdcaeError("--frames must be at least 1")
     b = csim.build(project)
@@ -251,7 +190,8 @@ def _policy(args):
         torch.set_num_threads(args.threads)      # e.g. 1 per process when several run side by side
     if args.max_joint_step < 0:
         raise PbdcaeError(f"--max-joint-step {args.max_joint_step}: expected >= 0 (degrees per step, 0 = off)")
-    if (Path(args.policy) / "project.json").is_file():
+    from .artefacts import HLS_PROJECT, POLICY_FOLDER, identify
+    if identify(args.policy) in (HLS_PROJECT, POLICY_FOLDER):
         pol = Policy.from_project(args.policy, backend=args.backend, color=args.color)
     else:
         pol = Policy.from_run(args.policy, backend=args.backend, color=args.color)

@@ -6,7 +6,7 @@ import pytest
 
 from pbdcae_gen.vision.config import ModelConfig, preset
 from pbdcae_gen.vision.export import model_to_bundle
-from pbdcae_gen.hls.render import write_project
+from pbdcae_gen.hls.project import write_project
 from pbdcae_gen.hls.plan import make_plan
 from pbdcae_gen.vision.random_model import random_model
 from pbdcae_gen.hls.vectors import test_frames as make_test_frames

@@ -94,8 +94,8 @@ def test_stream_violations_fail_loudly(project_factory, tmp_path, capfd, rows):
     project, _ = project_factory("tiny")
     bad = tmp_path / f"proj{rows}"
     shutil.copytree(project, bad, ignore=shutil.ignore_patterns("csim_build"))
-    src = bad / "src" / "layers.cpp"
-    text, n = re.subn(r"maxpool_3x3s2<23, 21, 5>", f"maxpool_3x3s2<{rows}, 21, 5>", src.read_text())
+    src = bad / "src" / "config.h"
+    text, n = re.subn(r"(struct pool1_cfg \{\n    static const unsigned Rows = )23;", rf"\g<1>{rows};", src.read_text())
     assert n == 1
     src.write_text(text)
     sim = csim.CSim(bad)
@@ -177,3 +177,24 @@ def test_random_configs_and_foldings(project_factory, case, seed):
     cfg, fold = case
     project, bundle = project_factory(cfg, seed=seed, folding=fold, vectors=1)
     assert_bit_exact(project, bundle, frames_for(cfg, 2, seed))
+
+
+@pytest.mark.parametrize("member,value,message", [
+    ("SIMD", 4, "sliding_window_3x3: SIMD must divide IFMChannels"),
+    ("PE", 3, "mvau: PE must divide MatrixH"),
+    ("AccBits", 5, "mvau: AccBits too narrow"),
+])
+def test_kernels_refuse_an_illegal_config_at_compile_time(project_factory, tmp_path, member, value, message):
+    """The exported kernels are copies a user may edit: their static_asserts carry the rules
+    plan.py checks, so a hand-edited config.h fails to build instead of computing wrongly."""
+    project, _ = project_factory("tiny")
+    bad = tmp_path / "proj"
+    shutil.copytree(project, bad, ignore=shutil.ignore_patterns("csim_build"))
+    cfg = bad / "src" / "config.h"
+    text, n = re.subn(rf"(struct conv2_cfg \{{(?:\n.*?)*?static const unsigned {member} = )\d+;", rf"\g<1>{value};",
+                      cfg.read_text())
+    assert n == 1
+    cfg.write_text(text)
+    with pytest.raises(csim.PbdcaeError, match="C-sim build failed"):
+        csim.build(bad)
+    assert message in (bad / "csim_build" / "build.log").read_text()

@@ -3,7 +3,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pbdcae_gen.vision.threshold import fold_bn_sign, popcount_threshold
+from pbdcae_gen.hls.plan import popcount_threshold
+from pbdcae_gen.vision.threshold import fold_bn_sign
 
 finite = st.floats(-1e3, 1e3, allow_nan=False, width=32)
 

@@ -65,20 +65,5 @@ struct LaneMac<SIMD, 8, AccBits> {
     }
 };
 
-// One SIMD-bit weight word from its ROM limbs (native integers keep the
-// generated headers quick to compile); limb 0 holds lanes 0..LimbBits-1.
-template <unsigned SIMD, typename Limb, unsigned Limbs>
-ap_uint<SIMD> weight_word(const Limb limbs[Limbs]) {
-#pragma HLS INLINE
-    const unsigned LimbBits = 8 * sizeof(Limb);
-    if (Limbs == 1) return limbs[0];  // the common case: one native limb
-    ap_uint<LimbBits * Limbs> wide;
-    for (unsigned l = 0; l < Limbs; l++) {
-#pragma HLS UNROLL
-        wide.range(LimbBits * l + LimbBits - 1, LimbBits * l) = limbs[l];
-    }
-    return wide;  // lanes beyond SIMD are zero padding and drop here
-}
-
 }  // namespace pbdcae
 #endif

@@ -9,12 +9,15 @@ namespace pbdcae {
 // Output (Rows-3)/2+1 x (Cols-3)/2+1 pixels in raster order.  Column runs are
 // ORed in one register, row runs in a buffer of one output row (OutCols words).
 //
+// Cfg (the pool layer's struct in src/config.h):
 //   Rows, Cols   input map size
 //   Channels     bits per pixel word
 //
 // Cycles: Rows*Cols, II = 1 (one input pixel per cycle).
-template <unsigned Rows, unsigned Cols, unsigned Channels>
-void maxpool_3x3s2(hls::stream<ap_uint<Channels> >& in, hls::stream<ap_uint<Channels> >& out) {
+template <class Cfg>
+void maxpool_3x3s2(hls::stream<ap_uint<Cfg::Channels> >& in, hls::stream<ap_uint<Cfg::Channels> >& out) {
+    static_assert(Cfg::Rows >= 3 && Cfg::Cols >= 3, "maxpool_3x3s2: the map must be at least 3x3");
+    const unsigned Rows = Cfg::Rows, Cols = Cfg::Cols, Channels = Cfg::Channels;
     const unsigned OutRows = (Rows - 3) / 2 + 1;
     const unsigned OutCols = (Cols - 3) / 2 + 1;
     ap_uint<Channels> col_run = 0;         // OR of this row since the last even column

@@ -5,10 +5,10 @@
 
 namespace pbdcae {
 
-// Reads a Rows x Cols map in raster order, one pixel word (Channels lanes of
+// Reads a Rows x Cols map in raster order, one pixel word (IFMChannels lanes of
 // LaneBits, channel 0 in the lowest bits) per read.  For every output pixel it
-// emits the 9 taps in (ky, kx) order, each tap as Channels/SIMD words of SIMD
-// lanes: the lane order of the weights in mvau_threshold.
+// emits the 9 taps in (ky, kx) order, each tap as IFMChannels/SIMD words of SIMD
+// lanes: the lane order of the weights of the layer's mvau.
 //
 // Taps outside the map are the all-zero word: pixel value 0 for the uint8 first
 // layer, bit 0 (= -1) for binary maps; training pads the same way.
@@ -16,15 +16,20 @@ namespace pbdcae {
 // Storage: the two previous rows (2 x Cols pixel words) and a 3x3 register
 // window -- never a whole frame.
 //
-//   Rows, Cols   map size
-//   Channels     lanes per pixel
-//   SIMD         lanes per emitted word (divides Channels)
-//   LaneBits     1 (binary map) or 8 (camera pixels)
+// Cfg (the conv layer's struct in src/config.h):
+//   Rows, Cols    map size
+//   IFMChannels   lanes per pixel
+//   SIMD          lanes per emitted word (divides IFMChannels)
+//   LaneBits      1 (binary map) or 8 (camera pixels)
 //
-// Cycles: Rows*Cols*9*Channels/SIMD emitting + (Rows+Cols+1) filling, II = 1.
-template <unsigned Rows, unsigned Cols, unsigned Channels, unsigned SIMD, unsigned LaneBits>
-void sliding_window_3x3(hls::stream<ap_uint<Channels * LaneBits> >& in,
-                        hls::stream<ap_uint<SIMD * LaneBits> >& out) {
+// Cycles: Rows*Cols*9*IFMChannels/SIMD emitting + (Rows+Cols+1) filling, II = 1.
+template <class Cfg>
+void sliding_window_3x3(hls::stream<ap_uint<Cfg::IFMChannels * Cfg::LaneBits> >& in,
+                        hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& out) {
+    static_assert(Cfg::IFMChannels % Cfg::SIMD == 0, "sliding_window_3x3: SIMD must divide IFMChannels");
+    static_assert(Cfg::Rows >= 1 && Cfg::Cols >= 1, "sliding_window_3x3: empty map");
+    const unsigned Rows = Cfg::Rows, Cols = Cfg::Cols, Channels = Cfg::IFMChannels;
+    const unsigned SIMD = Cfg::SIMD, LaneBits = Cfg::LaneBits;
     const unsigned PixelBits = Channels * LaneBits;
     const unsigned WordBits = SIMD * LaneBits;
     const unsigned WordsPerTap = Channels / SIMD;

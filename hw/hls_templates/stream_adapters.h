@@ -20,6 +20,7 @@ void axis_to_pixels(hls::stream<axis_beat_t>& in, hls::stream<ap_uint<24> >& out
 // word becomes the SIMD-lane words of the next matrix-vector unit.
 template <unsigned InBits, unsigned OutBits, unsigned InWords>
 void split_words(hls::stream<ap_uint<InBits> >& in, hls::stream<ap_uint<OutBits> >& out) {
+    static_assert(InBits % OutBits == 0, "split_words: OutBits must divide InBits");
     const unsigned Parts = InBits / OutBits;
     ap_uint<InBits> word = 0;
     unsigned part = 0;
@@ -36,6 +37,7 @@ void split_words(hls::stream<ap_uint<InBits> >& in, hls::stream<ap_uint<OutBits>
 // per feature, sign-extended to 32 bits, TLAST on the last.
 template <unsigned Features, unsigned ElemBits>
 void integers_to_axis(hls::stream<ap_uint<Features * ElemBits> >& in, hls::stream<axis_beat_t>& out) {
+    static_assert(ElemBits <= 32, "integers_to_axis: a feature must fit a 32-bit beat");
     ap_uint<Features * ElemBits> word = 0;
     for (unsigned i = 0; i < Features; i++) {
 #pragma HLS PIPELINE II=1

@@ -7,7 +7,6 @@ import os
 import pickle
 import re
 import warnings
-import zipfile
 
 import torch
 
@@ -43,7 +42,7 @@ def read_payload(path: str, fmt: str) -> dict:
         detail = re.sub(r"\s*was not an allowed global.*", "", detail)
         raise PbdcaeError(f"{path}: refused, the pickle holds more than plain data and could execute code "
                           f"(expected a pbdcae checkpoint){': ' + detail if detail else ''}") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
+    except Exception as exc:     # torch.load fails on foreign bytes in many ways (KeyError, EOFError, ...)
         raise PbdcaeError(f"{path}: not a checkpoint torch can read as data ({(str(exc).splitlines() or [type(exc).__name__])[0][:160]})") from None
     if not isinstance(payload, dict) or payload.get("format") != fmt:
         raise PbdcaeError(f"{path}: not a {fmt} file (expected a dict with format={fmt!r}, "

@@ -5,12 +5,31 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 
 from .errors import PbdcaeError
 from .atomic import write_json_atomic
 from .runlog import check_resume_settings
 
 LR_SCHEDULES = ("constant", "cosine")
+
+
+@dataclass(kw_only=True)
+class RunSettings:
+    """The settings both trainers take; each trainer's dataclass adds its own (keywords only)."""
+    data: str
+    output: str                      # the run folder
+    epochs: int
+    batch_size: int
+    lr: float = 1e-3
+    lr_schedule: str = "constant"    # or "cosine": lr -> lr_min over all epochs, per step
+    lr_min: float = 0.0
+    seed: int = 0
+    device: str = "auto"
+    threads: int = 0                 # torch CPU threads; 0: torch's default
+    resume: bool = False             # continue the run in `output`
+    force: bool = False              # restart, replacing an existing run
+    progress: bool = True
 
 
 def check_common_settings(s, min_batch: int = 1) -> None:

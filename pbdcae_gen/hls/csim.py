@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import importlib.machinery
 import importlib.util
-import json
 import os
 import shutil
 import subprocess
@@ -22,6 +21,7 @@ from golden import read_bundle, run_encoder
 from golden.encoder import FrameError
 
 from ..common.errors import PbdcaeError
+from .project import read_manifest
 
 _loaded: dict[str, object] = {}
 
@@ -158,8 +158,7 @@ def build(project_dir: str | Path, parallel: int | None = None) -> CsimBuild:
     them into tb_main and the pybind11 module; cached by a digest of the sources."""
     import time
     project = Path(project_dir)
-    if not (project / "project.json").is_file():
-        raise PbdcaeError(f"{project}: not a generated HLS project (no project.json)")
+    read_manifest(project)
     cxx = os.environ.get("CXX", "g++")
     if shutil.which(cxx) is None:
         raise PbdcaeError(f"C-sim needs a C++ compiler: {cxx!r} not found")
@@ -210,7 +209,7 @@ class CSim:
 
     def __init__(self, project_dir: str | Path):
         self.project = Path(project_dir)
-        self.manifest = json.loads((self.project / "project.json").read_text())
+        self.manifest = read_manifest(self.project)
         self.build = build(self.project)
         key = str(self.build.module_path)
         if key not in _loaded:

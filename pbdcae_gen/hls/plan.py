@@ -4,17 +4,17 @@ II=1 cycle estimates.  numpy only; the C++ text is rendered by hls.render."""
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from golden.bundle import CONV, DENSE, POOL, Bundle, Layer
+from golden.bundle import CONV, POOL, Bundle, Layer
 
 from ..vision.config import MAX_WORD_BITS
 from ..common.errors import PbdcaeError
-from ..vision.threshold import popcount_threshold
 
 DEFAULT_CLOCK_MHZ = 200.0
+DEFAULT_PART = "xczu9eg-ffvb1156-2-e"   # ZCU102
 DEFAULT_TARGET_FPS = 100.0   # >= 30 fps with margin for stalls the II=1 count ignores
 MAX_BINARY_SIMD = 64
 
@@ -78,13 +78,28 @@ class MatrixLayer:
         return self.matrix_w.bit_length() + 1
 
     @property
-    def limb(self) -> tuple[str, int, int]:
-        """(C type, bits, limbs per weight word) of the weight ROM."""
-        s = self.fold.simd
-        for ctype, bits in (("uint8_t", 8), ("uint16_t", 16), ("uint32_t", 32)):
-            if s <= bits:
-                return ctype, bits, 1
-        return "uint64_t", 64, -(-s // 64)
+    def limb_bits(self) -> int:
+        """Width of a weight-ROM limb: the narrowest native integer holding SIMD lanes, else 64."""
+        return next((b for b in (8, 16, 32) if self.fold.simd <= b), 64)
+
+    @property
+    def limbs(self) -> int:
+        """Limbs per SIMD-bit weight word."""
+        return -(-self.fold.simd // self.limb_bits)
+
+    @property
+    def in_word_bits(self) -> int:
+        """Bits of a word of the stream feeding this layer (conv: one pixel; dense: the previous word)."""
+        return self.in_word_lanes * self.lane_bits
+
+    @property
+    def in_words(self) -> int:
+        """Stream words per input vector of a dense layer (the split adapter's count)."""
+        return self.matrix_w // self.in_word_lanes
+
+    @property
+    def is_conv(self) -> bool:
+        return self.layer.kind == CONV
 
     def hw_thresholds(self) -> np.ndarray:
         """Thresholds in the domain the hardware compares in, shaped (PE, NF)."""
@@ -96,7 +111,7 @@ class MatrixLayer:
     def rom_limbs(self) -> np.ndarray:
         """Weights as ROM limbs (PE, NF*SF, limbs): channel nf*PE+pe, word sf = lanes
         sf*SIMD.., lane j of a word in bit j (limb 0 lowest); 1 = +1."""
-        ctype, bits, limbs = self.limb
+        bits, limbs = self.limb_bits, self.limbs
         simd, pe = self.fold.simd, self.fold.pe
         w = self.layer.weights > 0                                      # (H, W) bits
         words = w.reshape(self.matrix_h, self.sf, simd)
@@ -116,21 +131,37 @@ class MatrixLayer:
         return self.fold.pe * best
 
 
+@dataclass(frozen=True)
+class Boundary:
+    """A stream that carries a golden layer's output: the C-sim taps it there."""
+    layer: str
+    words: int            # stream words per frame
+    fields: int           # values per word
+    field_bits: int = 1
+    signed: bool = False
+
+
 @dataclass
 class Stage:
-    """One process of the dataflow region: a generated C++ function."""
-    name: str
-    in_type: str
-    out_type: str
-    call: str                      # kernel call (body of the function)
+    """One process of the dataflow region, as data: hls.render turns it into a C++ function
+    (the kernel call for each kind lives in layers.cpp.j2)."""
+    kind: str              # read_pixels | window | split | mvau | pool | write_features
+    name: str              # C++ function name
+    layer: str             # bundle layer whose config struct (<layer>_cfg) it instantiates
+    in_bits: int           # stream word widths
+    out_bits: int
     comment: str
-    pragmas: list = field(default_factory=list)
-    boundary: str | None = None    # golden layer name whose output this stage's stream carries
-    boundary_words: int = 0
-    boundary_fields: int = 0
-    boundary_bits: int = 1
-    boundary_signed: bool = False
-    word_bits: int = 0
+    boundary: Boundary | None = None
+
+
+@dataclass
+class PoolLayer:
+    """A 3x3/2 max-pool stage's numbers."""
+    layer: Layer
+
+    @property
+    def name(self) -> str:
+        return self.layer.name
 
 
 @dataclass
@@ -139,6 +170,13 @@ class HardwarePlan:
     matrices: list[MatrixLayer]
     stages: list[Stage]
     clock_mhz: float
+    part: str = DEFAULT_PART
+
+    @property
+    def layers(self) -> list:
+        """MatrixLayer / PoolLayer per bundle layer, in order: the config structs of src/config.h."""
+        by_name = {m.name: m for m in self.matrices}
+        return [by_name.get(lay.name) or PoolLayer(lay) for lay in self.bundle.layers]
 
     def matrix(self, name: str) -> MatrixLayer:
         return next(m for m in self.matrices if m.name == name)
@@ -161,6 +199,15 @@ class HardwarePlan:
                          "cycles": m.cycles, "fps": self.clock_mhz * 1e6 / m.cycles,
                          "bram36": m.rom_bram36()})
         return rows
+
+
+def popcount_threshold(thresholds, fan_in: int):
+    """Threshold on the popcount of XNOR(w, x) for binary layers.
+
+    With N = fan_in, a = 2 * popcount - N, so a >= T  <=>  popcount >= ceil((T + N) / 2).
+    """
+    t = np.asarray(thresholds, dtype=np.int64)
+    return -((-(t + fan_in)) // 2)   # ceil division
 
 
 # ------------------------------------------------------------------ folding
@@ -241,62 +288,43 @@ def make_plan(bundle: Bundle, folding: dict[str, Fold] | None = None,
     return HardwarePlan(bundle, matrices, _stages(bundle, {m.name: m for m in matrices}), clock_mhz)
 
 
-def _u(bits: int) -> str:
-    return f"ap_uint<{bits}>"
-
-
 def _stages(bundle: Bundle, mats: dict[str, MatrixLayer]) -> list[Stage]:
-    h, w, _ = bundle.input_shape
-    stages = [Stage("read_pixels", "axis_beat_t", _u(24), f"axis_to_pixels<{h * w}>(in, out);",
-                    "AXI4-Stream beats -> 24-bit RGB pixel words", word_bits=24)]
-    word_bits, words = 24, h * w           # the stream feeding the next stage
+    first = bundle.layers[0].name
+    stages = [Stage("read_pixels", "read_pixels", first, 0, 24, "AXI4-Stream beats -> 24-bit RGB pixel words")]
+    word_bits = 24                          # width of the stream feeding the next stage
     for lay in bundle.layers:
         if lay.kind == POOL:
             hh, ww, c = lay.in_shape
             ho, wo, _ = lay.out_shape
-            stages.append(Stage(lay.name, _u(c), _u(c), f"maxpool_3x3s2<{hh}, {ww}, {c}>(in, out);",
+            stages.append(Stage("pool", lay.name, lay.name, c, c,
                                 f"{lay.name}: 3x3/2 max-pool {hh}x{ww} -> {ho}x{wo}, {c} channels",
-                                boundary=lay.name, boundary_words=ho * wo, boundary_fields=c, word_bits=c))
-            words = ho * wo
+                                Boundary(lay.name, ho * wo, c)))
             continue
         m = mats[lay.name]
-        ctype, _, limbs = m.limb
-        simd, pe, lb = m.fold.simd, m.fold.pe, m.lane_bits
+        simd, lb = m.fold.simd, m.lane_bits
         in_bits = simd * lb
         if lay.kind == CONV:
             hh, ww, cin = lay.in_shape
-            stages.append(Stage(f"{lay.name}_window", _u(cin * lb), _u(in_bits),
-                                f"sliding_window_3x3<{hh}, {ww}, {cin}, {simd}, {lb}>(in, out);",
-                                f"{lay.name}: 3x3 line buffer, {hh}x{ww}x{cin}, {simd} lanes per word",
-                                word_bits=in_bits))
+            stages.append(Stage("window", f"{lay.name}_window", lay.name, cin * lb, in_bits,
+                                f"{lay.name}: 3x3 line buffer, {hh}x{ww}x{cin}, {simd} lanes per word"))
         else:
-            stages.append(Stage(f"{lay.name}_split", _u(word_bits), _u(in_bits),
-                                f"split_words<{word_bits}, {in_bits}, {words}>(in, out);",
-                                f"{lay.name}: {word_bits}-bit words -> {simd}-lane words", word_bits=in_bits))
-        wv, tv = f"{lay.name}_weights", f"{lay.name}_thresholds"
-        pragmas = [f"#pragma HLS ARRAY_PARTITION variable={wv} complete dim=1",
-                   f"#pragma HLS ARRAY_PARTITION variable={wv} complete dim=3"]
-        tmpl = f"{m.matrix_w}, {m.matrix_h}, {simd}, {pe}, {m.num_vectors}"
+            stages.append(Stage("split", f"{lay.name}_split", lay.name, word_bits, in_bits,
+                                f"{lay.name}: {word_bits}-bit words -> {simd}-lane words"))
         what = (f"{lay.name}: {m.matrix_h} x {m.matrix_w} {'pixel' if lb == 8 else 'binary'} lanes, "
                 f"{m.num_vectors} vector(s), {m.fold}, {m.cycles} cycles")
         if m.integer_output:
             out_bits = m.out_bits
-            stages.append(Stage(f"{lay.name}_mvau", _u(in_bits), _u(m.matrix_h * out_bits),
-                                f"mvau_integer<{tmpl}, {m.acc_bits}, {out_bits}, {ctype}, {limbs}>(in, out, {wv});",
-                                what + ", integer output", pragmas, boundary=lay.name, boundary_words=1,
-                                boundary_fields=m.matrix_h, boundary_bits=out_bits, boundary_signed=True,
-                                word_bits=m.matrix_h * out_bits))
-            stages.append(Stage("write_features", _u(m.matrix_h * out_bits), "axis_beat_t",
-                                f"integers_to_axis<{m.matrix_h}, {out_bits}>(in, out);",
+            stages.append(Stage("mvau", f"{lay.name}_mvau", lay.name, in_bits, m.matrix_h * out_bits,
+                                what + ", integer output",
+                                Boundary(lay.name, 1, m.matrix_h, out_bits, signed=True)))
+            stages.append(Stage("write_features", "write_features", lay.name, m.matrix_h * out_bits, 0,
                                 "feature integers -> AXI4-Stream beats, TLAST on the last"))
         else:
-            pragmas.append(f"#pragma HLS ARRAY_PARTITION variable={tv} complete dim=1")
-            stages.append(Stage(f"{lay.name}_mvau", _u(in_bits), _u(m.matrix_h),
-                                f"mvau_threshold<{tmpl}, {lb}, {m.acc_bits}, {ctype}, {limbs}>(in, out, {wv}, {tv});",
-                                what, pragmas, boundary=lay.name,
-                                boundary_words=m.num_vectors, boundary_fields=m.matrix_h, word_bits=m.matrix_h))
-            word_bits, words = m.matrix_h, m.num_vectors
+            stages.append(Stage("mvau", f"{lay.name}_mvau", lay.name, in_bits, m.matrix_h, what,
+                                Boundary(lay.name, m.num_vectors, m.matrix_h)))
+            word_bits = m.matrix_h
     for s in stages:
-        if s.word_bits > MAX_WORD_BITS:
-            raise PbdcaeError(f"stage {s.name}: a {s.word_bits}-bit stream word exceeds {MAX_WORD_BITS} bits")
+        if max(s.in_bits, s.out_bits) > MAX_WORD_BITS:
+            raise PbdcaeError(f"stage {s.name}: a {max(s.in_bits, s.out_bits)}-bit stream word exceeds "
+                              f"{MAX_WORD_BITS} bits")
     return stages

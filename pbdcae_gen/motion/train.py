@@ -32,7 +32,7 @@ from .losses import paper_losses
 from .model import MotionLSTM, Normalizer, chrono_init_
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
 from ..common.runlog import EpochLog
-from ..common.training import check_common_settings, check_run_start, scheduled_lr, write_run_settings
+from ..common.training import RunSettings, check_common_settings, check_run_start, scheduled_lr, write_run_settings
 
 LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "val_joint_rmse_deg",
               "lr", "epoch_s", "wall_s"]
@@ -42,31 +42,20 @@ INITS = ("chrono", "torch")            # LSTM gate biases: chrono (motion.model.
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (motion.model.Normalizer)
 
 
-@dataclass
-class LstmSettings:
-    encoder: str
-    data: str
-    output: str
+@dataclass(kw_only=True)
+class LstmSettings(RunSettings):
+    encoder: str                     # the DCAE run (or checkpoint) whose features the LSTM learns from
     epochs: int = 300
-    batch_size: int = 16
-    lr: float = 1e-3
-    lr_schedule: str = "constant"    # or "cosine": lr -> lr_min over all epochs, per step
-    lr_min: float = 0.0
-    alpha: float = 0.1
+    batch_size: int = 16             # episodes per batch
+    alpha: float = 0.1               # weights of the paper's Lm, Ls, Lh
     beta: float = 1.0
     gamma: float = 0.1
-    seed: int = 0
     hidden: int = 100
     layers: int = 2
     clip: float = 1.0
     init: str = "chrono"
     joint_norm: str = "pooled"
     val_every: int = 10
-    device: str = "auto"
-    threads: int = 0
-    resume: bool = False
-    force: bool = False
-    progress: bool = True
 
 
 def visuomotor_sequences(features: dict, demos: DemoFile, names: list[str]) -> list[np.ndarray]:

@@ -58,6 +58,12 @@ def npz_bytes(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
+def host_files(arrays: dict) -> dict:
+    """{relative path: bytes} of a policy folder's host/ files (docs/format.md, "Policy files")."""
+    info = json.loads(str(arrays["policy_json"]))
+    return {"host/lstm.npz": npz_bytes(arrays), "host/policy.json": (json.dumps(info, indent=2) + "\n").encode()}
+
+
 class Policy:
     def __init__(self, lstm: LstmRuntime, encoder_fn, in_hw: tuple[int, int], color: str = "rgb",
                  backend: str = "golden"):
@@ -77,34 +83,24 @@ class Policy:
     def from_run(cls, run: str, backend: str = "golden", color: str = "rgb", project: str | None = None) -> "Policy":
         """From a `train lstm` run folder (lstm.pt; the encoder it was trained on is
         loaded from the run recorded in it)."""
-        from ..vision.checkpoint import load_checkpoint
-        from ..motion.features import model_hash
-        from ..motion.checkpoint import load_lstm
+        from ..artefacts import open_lstm_run
         if backend not in BACKENDS:
             raise PbdcaeError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
-        model, norm, payload = load_lstm(run)
-        enc_rec = payload["encoder"]
-        enc_path = enc_rec.get("run", "")
-        if not os.path.exists(enc_path):
-            raise PbdcaeError(f"{run}: its encoder {enc_path!r} is missing (moved? the LSTM records its path)")
-        encoder, _ = load_checkpoint(enc_path)
-        check_pair(run, payload, encoder, model_hash(encoder))
-        lstm = LstmRuntime(policy_arrays(model, norm, enc_rec, payload["dims"]), f"{run}: lstm")
-        fn = make_encoder(backend, encoder, project)
-        return cls(lstm, fn, (encoder.cfg.height, encoder.cfg.width), color, backend)
+        r = open_lstm_run(run)
+        lstm = LstmRuntime(r.host_arrays(), f"{run}: lstm")
+        fn = make_encoder(backend, r.encoder, project)
+        return cls(lstm, fn, (r.encoder.cfg.height, r.encoder.cfg.width), color, backend)
 
     @classmethod
     def from_project(cls, project: str, backend: str = "csim", color: str = "rgb") -> "Policy":
         """From an exported folder: host/lstm.npz and the HLS project (golden via its bundle, csim via g++)."""
-        from golden import read_bundle
+        from ..artefacts import open_encoder, open_project
+        open_project(project)
         host = os.path.join(project, "host", "lstm.npz")
         if not os.path.isfile(host):
             raise PbdcaeError(f"{project}: host/lstm.npz missing (export an LSTM run to get a policy folder)")
         lstm = LstmRuntime.load(host)
-        bundle_path = os.path.join(project, "bundle.pbb")
-        if not os.path.isfile(bundle_path):
-            raise PbdcaeError(f"{project}: bundle.pbb missing (not a complete exported project)")
-        bundle = read_bundle(bundle_path)
+        bundle, _ = open_encoder(project)
         if not np.array_equal(bundle.affine_scale.astype(np.float32), lstm.feature_scale) or \
                 not np.array_equal(bundle.affine_shift.astype(np.float32), lstm.feature_shift):
             raise PbdcaeError(f"{project}: host/lstm.npz feature_scale/feature_shift differ from the encoder "
@@ -160,21 +156,6 @@ class Policy:
         return cmd, float(y[gripper_index(self.nf)])
 
 
-def check_pair(run: str, payload: dict, encoder, encoder_hash: str) -> None:
-    rec = payload["encoder"]
-    if int(payload["dims"]["features"]) != encoder.cfg.feature_size:
-        raise PbdcaeError(f"{run}: the LSTM expects {payload['dims']['features']} features, the encoder "
-                          f"gives {encoder.cfg.feature_size}")
-    scale, shift = encoder.fcs[-1].host_affine()
-    if not (np.array_equal(np.asarray(rec["affine_scale"]), scale.numpy())
-            and np.array_equal(np.asarray(rec["affine_shift"]), shift.numpy())):
-        raise PbdcaeError(f"{run}: the encoder's host affine (feature normalization) differs from the one the "
-                          f"LSTM was trained with (encoder retrained after the LSTM?)")
-    if rec.get("hash") != encoder_hash:
-        raise PbdcaeError(f"{run}: encoder weights changed since the LSTM was trained "
-                          f"(hash {rec.get('hash')} recorded, {encoder_hash} found)")
-
-
 # ------------------------------------------------------------ encoder backends
 def make_encoder(backend: str, encoder, project: str | None):
     if backend == "torch":
@@ -220,7 +201,7 @@ def _cached_project(bundle) -> str:
     """An HLS project for this encoder in the C-sim cache (generated once per bundle)."""
     import hashlib
     from ..hls.csim import cache_dir
-    from ..hls.render import write_project
+    from ..hls.project import write_project
     from ..hls.plan import make_plan
     key = hashlib.sha256(b"".join(l.weights.tobytes() if l.weights is not None else b"" for l in bundle.layers)
                          + b"".join(l.thresholds.tobytes() for l in bundle.layers if l.thresholds is not None)

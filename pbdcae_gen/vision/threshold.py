@@ -1,5 +1,5 @@
-"""Batch norm + sign -> one integer threshold per channel (Sec. II-C), and
-weights/thresholds in the hardware's domain.  numpy only.
+"""Batch norm + sign -> one integer threshold per channel (Sec. II-C).  numpy only.
+(The hardware compares binary layers in the popcount domain: hls/plan.py:popcount_threshold.)
 
 For an integer accumulator a, batch norm followed by sign gives
 
@@ -43,12 +43,3 @@ def fold_bn_sign(mean, var, gamma, beta, eps: float, acc_max: int):
     thresholds[neg] = -np.floor(np.clip(tau[neg], -bound, bound))
     thresholds[zero] = np.where(beta[zero] >= 0, always, never)
     return np.clip(thresholds, always, never), flip
-
-
-def popcount_threshold(thresholds, fan_in: int):
-    """Threshold on the popcount of XNOR(w, x) for binary layers.
-
-    With N = fan_in, a = 2 * popcount - N, so a >= T  <=>  popcount >= ceil((T + N) / 2).
-    """
-    t = np.asarray(thresholds, dtype=np.int64)
-    return -((-(t + fan_in)) // 2)   # ceil division

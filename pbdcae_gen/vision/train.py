@@ -31,35 +31,24 @@ from ..data.loader import FrameDataset, stack_frames
 from .metrics import psnr_db, reconstruct
 from .model import PBDCAE
 from ..common.runlog import EpochLog
-from ..common.training import check_common_settings, check_run_start, scheduled_lr, write_run_settings
+from ..common.training import RunSettings, check_common_settings, check_run_start, scheduled_lr, write_run_settings
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from")
 
 
-@dataclass
-class TrainSettings:
-    data: str
-    output: str
-    variant: str = "pb"
-    preset: str = "paper"
+@dataclass(kw_only=True)
+class TrainSettings(RunSettings):
     epochs: int = 10
     batch_size: int = 32
-    lr: float = 1e-3
-    lr_schedule: str = "constant"    # or "cosine": lr -> lr_min over all epochs, per step
-    lr_min: float = 0.0
-    seed: int = 0
+    variant: str = "pb"
+    preset: str = "paper"
     frames_per_epoch: int = 0        # 0: the whole training split
     val_frames: int = 256            # evenly spaced validation frames for the per-epoch PSNR
     checkpoint_every: int = 0        # steps; 0: only at the end of each epoch
-    device: str = "auto"
     workers: int = 0
-    threads: int = 0                 # torch CPU threads; 0: torch's default
     init_from: str = ""              # start from this checkpoint's weights (a fine-tune); optimizer fresh
-    resume: bool = False
-    force: bool = False
-    progress: bool = True
     world_size: int = 1
 
 

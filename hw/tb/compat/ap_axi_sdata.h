@@ -5,9 +5,10 @@
 #define PBDCAE_COMPAT_AP_AXI_SDATA_H
 #include <ap_int.h>
 
-template <int D, int U, int TI, int TD>
-struct ap_axiu {
-    ap_uint<D> data;
+// One beat; Data is ap_uint<D> (ap_axiu) or ap_int<D> (ap_axis), side channels as Xilinx names them.
+template <typename Data, int D, int U, int TI, int TD>
+struct pbdcae_axi_beat {
+    Data data;
     ap_uint<(D + 7) / 8> keep;
     ap_uint<(D + 7) / 8> strb;
     ap_uint<(U > 0) ? U : 1> user;
@@ -17,13 +18,8 @@ struct ap_axiu {
 };
 
 template <int D, int U, int TI, int TD>
-struct ap_axis {
-    ap_int<D> data;
-    ap_uint<(D + 7) / 8> keep;
-    ap_uint<(D + 7) / 8> strb;
-    ap_uint<(U > 0) ? U : 1> user;
-    ap_uint<1> last;
-    ap_uint<(TI > 0) ? TI : 1> id;
-    ap_uint<(TD > 0) ? TD : 1> dest;
-};
+using ap_axiu = pbdcae_axi_beat<ap_uint<D>, D, U, TI, TD>;
+
+template <int D, int U, int TI, int TD>
+using ap_axis = pbdcae_axi_beat<ap_int<D>, D, U, TI, TD>;
 #endif

@@ -1,0 +1,115 @@
+"""An exported HLS project folder: written complete or not at all, described by
+project.json (docs/format.md), and read back with one set of checks.  No torch."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from golden.bundle import POOL, write_bundle
+
+from .. import __version__
+from ..common.errors import PbdcaeError
+from .plan import HardwarePlan
+from .render import render_sources
+
+PROJECT_FORMAT = "pbdcae-hls-project"
+PROJECT_VERSION = 1
+MANIFEST = "project.json"
+
+
+def boundary_specs(plan: HardwarePlan) -> list[dict]:
+    """Golden layer outputs the C-sim reports: name, shape, size, kind."""
+    specs = []
+    for lay in plan.bundle.layers:
+        kind = "integer" if lay.output == "integer" and lay.kind != POOL else "bits"
+        specs.append({"name": lay.name, "shape": list(lay.out_shape), "size": int(np.prod(lay.out_shape)),
+                      "kind": kind})
+    return specs
+
+
+def project_manifest(plan: HardwarePlan, source: str, bundle_sha: str) -> dict:
+    h, w, _ = plan.bundle.input_shape
+    return {
+        "format": PROJECT_FORMAT, "version": PROJECT_VERSION, "generator": __version__,
+        "source": source, "bundle": "bundle.pbb", "bundle_sha256": bundle_sha,
+        "input_shape": [h, w, 3], "features": plan.bundle.feature_size,
+        "part": plan.part, "clock_mhz": plan.clock_mhz,
+        "folding": {k: {"pe": f.pe, "simd": f.simd} for k, f in plan.folding.items()},
+        "estimates": {"note": "II=1 loop-trip-count estimates, not synthesis results",
+                      "layers": plan.estimate_rows(), "fps": plan.fps_estimate(),
+                      "bottleneck": plan.bottleneck.name},
+        "boundaries": boundary_specs(plan),
+        "stages": [s.name for s in plan.stages],
+    }
+
+
+def read_manifest(folder: str | Path) -> dict:
+    """project.json of an exported folder, checked for every field a reader uses."""
+    path = Path(folder) / MANIFEST
+    if not path.is_file():
+        raise PbdcaeError(f"{folder}: not a generated HLS project (no {MANIFEST})")
+    try:
+        man = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PbdcaeError(f"{path}: not readable JSON ({exc})") from None
+    if not isinstance(man, dict) or man.get("format") != PROJECT_FORMAT:
+        raise PbdcaeError(f"{path}: not a {PROJECT_FORMAT} manifest")
+    if man.get("version") != PROJECT_VERSION:
+        raise PbdcaeError(f"{path}: version {man.get('version')!r}, expected {PROJECT_VERSION} (re-export)")
+    shape = man.get("input_shape")
+    if not (isinstance(shape, list) and len(shape) == 3 and all(isinstance(v, int) and v > 0 for v in shape)
+            and shape[2] == 3):
+        raise PbdcaeError(f"{path}: field 'input_shape' missing or not [height, width, 3]")
+    if not isinstance(man.get("features"), int) or man["features"] < 1:
+        raise PbdcaeError(f"{path}: field 'features' missing or not a positive integer")
+    bounds = man.get("boundaries")
+    if not isinstance(bounds, list) or not bounds:
+        raise PbdcaeError(f"{path}: field 'boundaries' missing or empty")
+    for i, b in enumerate(bounds):
+        if not (isinstance(b, dict) and isinstance(b.get("name"), str) and b.get("kind") in ("bits", "integer")
+                and isinstance(b.get("shape"), list) and all(isinstance(v, int) for v in b["shape"])):
+            raise PbdcaeError(f"{path}: boundaries[{i}] is not {{name, shape, kind: bits|integer}}")
+    return man
+
+
+def write_project(plan: HardwarePlan, out_dir: str, source: str, force: bool = False,
+                  frames: np.ndarray | None = None, extra: dict | None = None) -> Path:
+    """Render into a temp folder beside out_dir, then rename: never a half-written project.
+    frames: test vectors for tb/vectors (uint8 (N, H, W, 3)), run through the golden model.
+    extra: {relative path: bytes} written into the project too (the host/ policy files)."""
+    out = Path(out_dir)
+    if out.exists() and not force:
+        raise PbdcaeError(f"{out}: already exists (use --force to replace it)")
+    if out.exists() and not out.is_dir():
+        raise PbdcaeError(f"{out}: exists and is not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        render_sources(plan, tmp, source, boundary_specs(plan))
+        write_bundle(plan.bundle, str(tmp / "bundle.pbb"))
+        sha = hashlib.sha256((tmp / "bundle.pbb").read_bytes()).hexdigest()
+        (tmp / MANIFEST).write_text(json.dumps(project_manifest(plan, source, sha), indent=1))
+        if frames is not None:
+            from .vectors import write_vectors
+            write_vectors(tmp, plan.bundle, frames)
+        for rel, data in (extra or {}).items():
+            target = tmp / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            os.replace(out, old / out.name)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
