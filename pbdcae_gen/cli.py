@@ -14,10 +14,13 @@ from .common.errors import PbdcaeError
 
 
 def _plan(bundle, args):
+    """(plan with its FIFO depths sized by the cycle model, hls.dataflow.Throughput)."""
+    from .hls import dataflow
     from .hls.plan import make_plan, parse_fold_overrides
     if args.clock_mhz <= 0 or args.target_fps <= 0:
         raise PbdcaeError("--clock-mhz and --target-fps must be positive")
-    return make_plan(bundle, parse_fold_overrides(args.fold), args.clock_mhz, args.target_fps)
+    plan = make_plan(bundle, parse_fold_overrides(args.fold), args.clock_mhz, args.target_fps)
+    return plan, dataflow.sized(plan, dataflow.parse_depth_overrides(args.fifo_depth, plan))
 
 
 def cmd_init(args) -> None:
@@ -43,7 +46,7 @@ def cmd_report(args) -> None:
     print(table_one(cfg))
     if bundle is not None:
         print()
-        print(estimate_table(_plan(bundle, args)))
+        print(estimate_table(*_plan(bundle, args)))
 
 
 def cmd_export(args) -> None:
@@ -57,7 +60,7 @@ def cmd_export(args) -> None:
         run = open_lstm_run(args.model)
         extra, encoder = host_files(run.host_arrays()), run.encoder_path
     bundle, source = open_encoder(encoder)
-    plan = _plan(bundle, args)
+    plan, tp = _plan(bundle, args)
     h, w, _ = bundle.input_shape
     if args.vectors < 1:
         raise PbdcaeError("--vectors must be at least 1")
@@ -66,7 +69,46 @@ def cmd_export(args) -> None:
     out = write_project(plan, args.output, source, force=args.force, frames=frames, extra=extra)
     print(f"wrote {out} ({time.time() - t0:.1f} s): Vitis HLS project for {source}, "
           f"{args.vectors} test vector frame(s){', host/ policy files (LSTM)' if extra else ''}")
-    print(estimate_table(plan))
+    print(estimate_table(plan, tp))
+
+
+def cmd_hls_report(args) -> None:
+    from .artefacts import open_project
+    from .hls import csynth, dataflow
+    from .hls.project import project_plan
+    plan = project_plan(args.project, open_project(args.project))
+    path = args.report or csynth.find_top_report(args.project)
+    rep = csynth.read_report(path, [s.name for s in plan.stages])
+    for line in csynth.report_lines(rep, plan, dataflow.throughput(plan)):
+        print(line)
+
+
+def cmd_dataflow(args) -> None:
+    from .artefacts import open_project
+    from .hls import dataflow
+    from .hls.project import project_plan
+    if args.frames < 2:
+        raise PbdcaeError(f"--frames {args.frames}: expected >= 2 (the period is measured between frames)")
+    plan = project_plan(args.project, open_project(args.project))
+    overrides = dataflow.parse_depth_overrides(args.fifo_depth, plan)
+    run = dataflow.run_model(plan, overrides, frames=args.frames, overlap=not args.no_overlap)
+    print(f"cycle model of {args.project}: {len(plan.stages)} stages, {args.frames} frames, "
+          f"{'ap_ctrl_hs (no overlap)' if args.no_overlap else 'ap_ctrl_chain (frames overlap)'}")
+    print(f"{'stage':16} {'busy':>11} {'wait input':>11} {'wait output':>12} {'wait region':>12}  (cycles per frame)")
+    for st in run.stages:
+        per = lambda v: f"{v / args.frames:,.0f}"          # noqa: E731
+        print(f"{st.name:16} {per(st.busy):>11} {per(st.read_stall):>11} {per(st.write_stall):>12} "
+              f"{per(st.frame_stall):>12}")
+    print(f"{'stream':20} {'bits':>5} {'depth':>6} {'high-water':>11}")
+    for f in run.fifos:
+        print(f"{f.name:20} {f.bits:>5} {f.depth if f.depth else 'inf':>6} {f.high_water:>11}")
+    if run.deadlock:
+        raise PbdcaeError(run.deadlock)
+    for text in run.leftovers:
+        print(f"warning: {text}")
+    mhz = plan.clock_mhz
+    print(f"first-frame latency: {run.latency:,} cycles ({run.latency / (mhz * 1e3):.2f} ms, cycle model)")
+    print(f"frame period: {run.period:,.0f} cycles ({run.fps(mhz):.1f} fps at {mhz:g} MHz, cycle model)")
 
 
 def cmd_csim(args) -> None:
@@ -225,6 +267,8 @@ def _fold_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clock-mhz", type=float, default=DEFAULT_CLOCK_MHZ, help="clock for estimates and csynth (MHz)")
     p.add_argument("--target-fps", type=float, default=DEFAULT_TARGET_FPS,
                    help="frame rate the automatic folding aims for (II=1 estimate)")
+    p.add_argument("--fifo-depth", action="append", default=[], metavar="STREAM=WORDS",
+                   help="depth of one stream, e.g. pool1_out=64 (repeatable); the others are sized by the cycle model")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -382,6 +426,19 @@ def parser() -> argparse.ArgumentParser:
             p.add_argument("-o", "--output")
             p.add_argument("--quiet", action="store_true")
             p.set_defaults(func=cmd_rollout)
+
+    p = sub.add_parser("dataflow", help="run the cycle model of an exported project: stalls, FIFO high-water, period")
+    p.add_argument("project")
+    p.add_argument("--frames", type=int, default=3, help="frames in a row (the period is averaged over 2..N)")
+    p.add_argument("--fifo-depth", action="append", default=[], metavar="STREAM=WORDS",
+                   help="try another depth for one stream (repeatable); the project keeps its own")
+    p.add_argument("--no-overlap", action="store_true", help="model ap_ctrl_hs: each frame waits for the region")
+    p.set_defaults(func=cmd_dataflow)
+
+    p = sub.add_parser("hls-report", help="csynth results brought back from the lab machine, beside the model")
+    p.add_argument("project")
+    p.add_argument("--report", help="the top's csynth XML (default: <project>/*/solution*/syn/report/)")
+    p.set_defaults(func=cmd_hls_report)
 
     p = sub.add_parser("csim", help="build the project with g++ and check it against the golden model")
     p.add_argument("project")

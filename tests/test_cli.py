@@ -34,7 +34,8 @@ def test_init_export_csim(tmp_path):
     assert rc == 0, err
     assert "estimate" in out and "conv2       7     5" in out
     for f in ("run_hls.tcl", "README.md", "project.json", "bundle.pbb", "src/pbdcae_encoder.cpp",
-              "src/layers.cpp", "src/weights/fc1.h", "src/kernels/mvau.h", "tb/tb_main.cpp", "tb/vectors/index.txt"):
+              "src/layers.cpp", "src/config.h", "src/weights/fc1_weights.inc",
+              "src/weights/fc1_thresholds.inc", "src/weights/fc2_weights.inc", "src/kernels/mvau.h", "tb/tb_main.cpp", "tb/vectors/index.txt"):
         assert (tmp_path / "build/hls" / f).is_file(), f
     tcl = (tmp_path / "build/hls/run_hls.tcl").read_text()
     assert "xczu9eg-ffvb1156-2-e" in tcl and "csynth_design" in tcl and "export_design -format ip_catalog" in tcl
@@ -59,9 +60,9 @@ def test_report_paper_table_one(tmp_path):
     assert rows["FC2"][-4:] == ["256", "KB", "8.00", "KB"]
     assert rows["LSTM2"][-4:] == ["316", "KB", "316", "KB"]
     assert rows["Total"][-4:] == ["51.3", "MB", "2.20", "MB"]
-    fps = float(out.split("estimated frame rate:")[1].split()[0])
-    assert fps >= 30, "default folding must reach 30 fps (estimate)"
-    assert "estimate" in out
+    fps = float(out.split("frame period:")[1].split("(")[1].split()[0])
+    assert fps >= 30, "default folding must reach 30 fps (cycle model)"
+    assert "cycle model" in out and "(trip count)" in out and "BRAM36 (estimate)" in out
 
 
 def test_bad_checkpoints(tmp_path):
@@ -141,7 +142,7 @@ def test_report_and_export_from_bundle(tmp_path):
     write_bundle(model_to_bundle(get_model("small")), str(tmp_path / "s.pbb"))
     rc, out, err = run("report", "s.pbb", cwd=tmp_path)
     assert rc == 0, err
-    assert "Conv3" in out and "estimated frame rate" in out
+    assert "Conv3" in out and "frame period:" in out
     rc, out, err = run("export", "s.pbb", "-o", "hls", "--vectors", "2", cwd=tmp_path)
     assert rc == 0, err
     idx = (tmp_path / "hls/tb/vectors/index.txt").read_text().splitlines()

@@ -27,6 +27,7 @@ void maxpool_3x3s2(hls::stream<ap_uint<Cfg::Channels> >& in, hls::stream<ap_uint
     unsigned r = 0, c = 0;
     for (unsigned i = 0; i < Rows * Cols; i++) {
 #pragma HLS PIPELINE II=1
+        PBDCAE_LOOP_ITERATION();
         ap_uint<Channels> v = in.read();
         const bool even_c = (c & 1) == 0;
         if (even_c && c >= 2 && (c - 2) / 2 < OutCols) {

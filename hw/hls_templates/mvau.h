@@ -43,12 +43,16 @@ void mvau(hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& in,
     typedef LaneMac<Cfg::SIMD, Cfg::LaneBits, Cfg::AccBits> Mac;
 
     ap_uint<Cfg::SIMD * Cfg::LaneBits> input_buf[SF];
+    // registers, as finn-hlslib's MVAU keeps its input buffer: word sf is written at fold 0 and
+    // read at folds 1.. only SF iterations later, which for small SF a RAM's read latency would break
+#pragma HLS ARRAY_PARTITION variable=input_buf complete
     typename Mac::acc_t acc[Cfg::PE];
 #pragma HLS ARRAY_PARTITION variable=acc complete
     ap_uint<OutWordBits> out_word = 0;
     unsigned sf = 0, nf = 0;
     for (unsigned i = 0; i < Cfg::NumVectors * NF * SF; i++) {
 #pragma HLS PIPELINE II=1
+        PBDCAE_LOOP_ITERATION();
         ap_uint<Cfg::SIMD * Cfg::LaneBits> x;
         if (nf == 0) {
             x = in.read();

@@ -2,8 +2,9 @@
 #ifndef PBDCAE_TYPES_H
 #define PBDCAE_TYPES_H
 
-// FC vectors and wide channel counts travel as one word of up to 4096 bits.
-// This must precede the first ap_int.h include; Vitis HLS accepts up to 4096.
+// FC vectors and wide channel counts travel as one word.  A generated project sets
+// AP_INT_MAX_W to its widest word on both compilers' command lines (run_hls.tcl and the
+// C-sim, from project.json); 4096, Vitis HLS's limit, only for use outside a project.
 #ifndef AP_INT_MAX_W
 #define AP_INT_MAX_W 4096
 #endif
@@ -11,6 +12,15 @@
 #include <ap_axi_sdata.h>
 #include <hls_stream.h>
 #include <stdint.h>
+
+// The one boundary between simulation and synthesis inside the kernels: the first
+// statement of every pipelined loop body.  The checking hls::stream stand-in of the
+// C-sim (tb/sim_include/hls_stream.h) defines it to count loop iterations, so the read
+// and write schedule of each kernel can be recorded for the cycle model; for Vitis
+// (csim and synthesis) it is nothing.
+#ifndef PBDCAE_LOOP_ITERATION
+#define PBDCAE_LOOP_ITERATION()
+#endif
 
 namespace pbdcae {
 

@@ -42,6 +42,9 @@ void sliding_window_3x3(hls::stream<ap_uint<Cfg::IFMChannels * Cfg::LaneBits> >&
 
     ap_uint<PixelBits> line[2][Cols];  // rows r-2 and r-1
 #pragma HLS ARRAY_PARTITION variable=line complete dim=1
+    // line[y][c] is read and rewritten once per row, at column c: Cols + 1 > 2 iterations
+    // apart (more while the window emits), beyond any pipeline depth, so no carried dependence
+#pragma HLS DEPENDENCE variable=line inter false
     ap_uint<PixelBits> win[3][3];
 #pragma HLS ARRAY_PARTITION variable=win complete dim=0
     for (unsigned ky = 0; ky < 3; ky++) {
@@ -57,6 +60,7 @@ void sliding_window_3x3(hls::stream<ap_uint<Cfg::IFMChannels * Cfg::LaneBits> >&
     unsigned ky = 0, kx = 0, part = 0;      // tap and word within the tap
     for (unsigned i = 0; i < Iterations; i++) {
 #pragma HLS PIPELINE II=1
+        PBDCAE_LOOP_ITERATION();
         if (k == 0) {  // first cycle at this position: shift the new column in
             ap_uint<PixelBits> top = 0, mid = 0, bot = 0;
             if (c < Cols) {

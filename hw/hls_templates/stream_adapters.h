@@ -11,6 +11,7 @@ template <unsigned Pixels>
 void axis_to_pixels(hls::stream<axis_beat_t>& in, hls::stream<ap_uint<24> >& out) {
     for (unsigned i = 0; i < Pixels; i++) {
 #pragma HLS PIPELINE II=1
+        PBDCAE_LOOP_ITERATION();
         axis_beat_t beat = in.read();
         out.write(beat.data.range(23, 0));
     }
@@ -26,6 +27,7 @@ void split_words(hls::stream<ap_uint<InBits> >& in, hls::stream<ap_uint<OutBits>
     unsigned part = 0;
     for (unsigned i = 0; i < InWords * Parts; i++) {
 #pragma HLS PIPELINE II=1
+        PBDCAE_LOOP_ITERATION();
         if (part == 0) word = in.read();
         out.write(word.range(OutBits - 1, 0));
         if (Parts > 1) word >>= OutBits;
@@ -41,6 +43,7 @@ void integers_to_axis(hls::stream<ap_uint<Features * ElemBits> >& in, hls::strea
     ap_uint<Features * ElemBits> word = 0;
     for (unsigned i = 0; i < Features; i++) {
 #pragma HLS PIPELINE II=1
+        PBDCAE_LOOP_ITERATION();
         if (i == 0) word = in.read();
         ap_int<ElemBits> value = word.range(ElemBits - 1, 0);
         axis_beat_t beat;

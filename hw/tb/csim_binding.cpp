@@ -55,4 +55,20 @@ PYBIND11_MODULE(pbdcae_csim, m) {
 
     m.def("run_top", [](py::array frame) { return to_numpy(run_top(frame_pointer(frame))); },
           "The top function pbdcae_encoder on one frame: the feature integers.");
+
+    m.def("record_schedules", [](py::array frame) {
+        py::list out;
+        for (const StageSchedule& s : record_schedules(frame_pointer(frame))) {
+            py::dict d;
+            d["name"] = s.name;
+            d["trips"] = s.trips;
+            py::array_t<int64_t> r(s.reads.size()), w(s.writes.size());
+            std::copy(s.reads.begin(), s.reads.end(), r.mutable_data());
+            std::copy(s.writes.begin(), s.writes.end(), w.mutable_data());
+            d["reads"] = r;
+            d["writes"] = w;
+            out.append(d);
+        }
+        return out;
+    }, "Each stage's loop on one frame: trips and the iterations of its reads and writes.");
 }

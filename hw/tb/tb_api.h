@@ -12,6 +12,14 @@ namespace pbdcae_tb {
 
 typedef std::map<std::string, std::vector<int32_t> > Boundaries;
 
+// One stage's loop as the C-sim ran it: iterations, and the iteration of each read of its
+// input stream and each write of its output stream (the cycle model's schedule).
+struct StageSchedule {
+    std::string name;
+    uint64_t trips;
+    std::vector<int64_t> reads, writes;
+};
+
 struct ProjectInfo {
     unsigned height, width, features;
     unsigned num_boundaries;
@@ -29,6 +37,9 @@ void run_stages(const uint8_t* frame, Boundaries& out);
 
 // The top function itself: AXI4-Stream frame in, feature integers out.
 std::vector<int32_t> run_top(const uint8_t* frame);
+
+// The stages one after another on one frame, each one's schedule recorded.
+std::vector<StageSchedule> record_schedules(const uint8_t* frame);
 
 }  // namespace pbdcae_tb
 #endif

@@ -72,5 +72,32 @@ void tap_stream(hls::stream<ap_uint<WordBits> >& s, unsigned words, std::vector<
     for (unsigned w = 0; w < words; w++) s.write(kept[w]);
 }
 
+// Runs one stage with its schedule recorded (only our checking stream stand-in records).
+template <typename Run>
+void record_stage(const char* name, Run run, const char* in_stream, const char* out_stream,
+                  std::vector<StageSchedule>& out) {
+    StageSchedule s;
+    s.name = name;
+#ifdef PBDCAE_CHECKING_STREAMS
+    hls_sim::begin_stage();
+    try {
+        run();
+    } catch (...) {
+        hls_sim::end_stage(in_stream, out_stream);   // stop recording
+        throw;
+    }
+    hls_sim::StageRecord r = hls_sim::end_stage(in_stream, out_stream);
+    s.trips = r.trips;
+    s.reads = r.reads;
+    s.writes = r.writes;
+#else
+    (void)in_stream;
+    (void)out_stream;
+    run();
+    s.trips = 0;
+#endif
+    out.push_back(s);
+}
+
 }  // namespace pbdcae_tb
 #endif

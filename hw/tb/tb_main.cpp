@@ -3,6 +3,7 @@
 //   tb_main VECTOR_DIR      (VECTOR_DIR/index.txt describes the files)
 // Exit status 0 only if every boundary of every frame matches.
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <iostream>
@@ -49,11 +50,17 @@ unsigned compare(const std::vector<int32_t>& got, const Expected& e, unsigned fr
 }  // namespace
 
 int main(int argc, char** argv) {
-    if (argc != 2) {
-        std::fprintf(stderr, "usage: %s VECTOR_DIR\n", argv[0]);
+    // MAX_FRAMES: C/RTL co-simulation takes hours per paper frame, so run_hls.tcl passes 1
+    if (argc != 2 && argc != 3) {
+        std::fprintf(stderr, "usage: %s VECTOR_DIR [MAX_FRAMES]\n", argv[0]);
         return 2;
     }
     const std::string dir = argv[1];
+    const long max_frames = argc == 3 ? std::atol(argv[2]) : -1;
+    if (argc == 3 && max_frames < 1) {
+        std::fprintf(stderr, "tb_main: MAX_FRAMES must be a positive integer, got '%s'\n", argv[2]);
+        return 2;
+    }
     unsigned frames = 0, height = 0, width = 0;
     std::vector<Expected> expected;
     std::vector<char> pixels;
@@ -87,7 +94,8 @@ int main(int argc, char** argv) {
     }
 
     unsigned passed = 0, failed = 0;
-    for (unsigned f = 0; f < frames; f++) {
+    const unsigned run_frames = max_frames > 0 && (unsigned long)max_frames < frames ? (unsigned)max_frames : frames;
+    for (unsigned f = 0; f < run_frames; f++) {
         const uint8_t* frame = reinterpret_cast<const uint8_t*>(&pixels[(size_t)f * height * width * 3]);
         Boundaries got;
         std::vector<int32_t> top;

@@ -71,11 +71,12 @@ WARNINGS = ["-Wall", "-Wextra", "-Wno-unknown-pragmas", "-Wno-uninitialized", "-
 GENERIC_TB = ("tb_api.h", "tb_main.cpp", "csim_binding.cpp")
 
 
-def _flags(project: Path) -> list[str]:
+def _flags(project: Path, manifest: dict) -> list[str]:
     """Flags of the project's own translation units (kernels, top, testbench chain)."""
     ap_inc, is_vitis = ap_types_include()
     tb = project / "tb"
     flags = ["-std=c++14", "-O2", *WARNINGS, "-fPIC", "-fvisibility=hidden",
+             f"-DAP_INT_MAX_W={int(manifest.get('ap_int_max_w', 4096))}",
              "-I", str(project / "src"), "-I", str(project / "src" / "kernels"), "-I", str(tb),
              # our checking hls_stream.h precedes every other copy
              "-isystem", str(tb / "sim_include")]
@@ -153,16 +154,52 @@ def _generic_objects(tb: Path, cxx: str) -> tuple[Path, Path]:
     return final / "tb_main.o", final / "csim_binding.o"
 
 
+def _load_extension(path: Path, name: str):
+    """Import a compiled pybind11 module from a file (once per file and process)."""
+    key = str(path)
+    if key not in _loaded:
+        # Every file defines PyInit_<name>.  pybind11 caches modules by spec name, so each file
+        # gets its own dotted name ending in <name>.
+        dotted = f"{path.name.split('.')[0]}.{name}"
+        loader = importlib.machinery.ExtensionFileLoader(dotted, key)
+        spec = importlib.util.spec_from_file_location(dotted, key, loader=loader)
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
+        _loaded[key] = module
+    return _loaded[key]
+
+
+def host_extension(source: Path, name: str):
+    """A host-side pybind11 module (hw/tb/<source>, e.g. the cycle model) compiled once per
+    source/compiler/Python/pybind11 version into cache_dir(), then imported."""
+    cxx = os.environ.get("CXX", "g++")
+    if shutil.which(cxx) is None:
+        raise PbdcaeError(f"{source.name} needs a C++ compiler: {cxx!r} not found (set CXX)")
+    flags = ["-std=c++14", "-O2", *WARNINGS, "-fPIC", "-fvisibility=hidden", "-shared",
+             "-isystem", _pybind11_include(), "-isystem", sysconfig.get_paths()["include"]]
+    key = _digest([source.read_bytes(), " ".join(flags).encode(), _compiler_id(cxx)])
+    ext = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    final = cache_dir() / f"{name}-{key[:16]}{ext}"
+    if not final.is_file():
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=final.parent))
+        try:
+            _run_jobs([[cxx, *flags, str(source), "-o", str(tmp / final.name)]], 1, tmp / "build.log")
+            os.replace(tmp / final.name, final)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return _load_extension(final, name)
+
+
 def build(project_dir: str | Path, parallel: int | None = None) -> CsimBuild:
     """Compile the project's sources (kernels, top, testbench chain) with g++ and link
     them into tb_main and the pybind11 module; cached by a digest of the sources."""
     import time
     project = Path(project_dir)
-    read_manifest(project)
     cxx = os.environ.get("CXX", "g++")
     if shutil.which(cxx) is None:
         raise PbdcaeError(f"C-sim needs a C++ compiler: {cxx!r} not found")
-    flags = _flags(project)
+    flags = _flags(project, read_manifest(project))
     sources = sorted(p for sub in ("src", "tb") for p in (project / sub).rglob("*")
                      if p.is_file() and p.suffix in (".h", ".cpp") and "vectors" not in p.parts)
     digest = _digest([" ".join(flags).encode(), _compiler_id(cxx),
@@ -211,17 +248,7 @@ class CSim:
         self.project = Path(project_dir)
         self.manifest = read_manifest(self.project)
         self.build = build(self.project)
-        key = str(self.build.module_path)
-        if key not in _loaded:
-            # Every project's module defines PyInit_pbdcae_csim.  pybind11 caches modules
-            # by spec name, so each file gets its own dotted name ending in pbdcae_csim.
-            name = f"{self.build.module_path.name.split('.')[0]}.pbdcae_csim"
-            loader = importlib.machinery.ExtensionFileLoader(name, key)
-            spec = importlib.util.spec_from_file_location(name, key, loader=loader)
-            module = importlib.util.module_from_spec(spec)
-            loader.exec_module(module)
-            _loaded[key] = module
-        self.module = _loaded[key]
+        self.module = _load_extension(self.build.module_path, "pbdcae_csim")
         self.input_shape = tuple(self.manifest["input_shape"])
         self.boundaries = self.manifest["boundaries"]
 
@@ -242,6 +269,12 @@ class CSim:
                                  else a.astype(np.uint8)).reshape(spec["shape"])
         out["axis_out"] = raw["axis_out"].astype(np.int64)
         return out
+
+    def record_schedules(self, frame: np.ndarray) -> list[dict]:
+        """Each stage's loop on one frame as the kernels ran it: {name, trips, reads, writes}
+        (iterations of its reads and writes), recorded by the stream stand-in."""
+        self._check(frame)
+        return self.module.record_schedules(np.ascontiguousarray(frame))
 
     def run_top(self, frame: np.ndarray) -> np.ndarray:
         self._check(frame)

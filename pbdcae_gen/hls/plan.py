@@ -4,7 +4,7 @@ II=1 cycle estimates.  numpy only; the C++ text is rendered by hls.render."""
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,6 +17,7 @@ DEFAULT_CLOCK_MHZ = 200.0
 DEFAULT_PART = "xczu9eg-ffvb1156-2-e"   # ZCU102
 DEFAULT_TARGET_FPS = 100.0   # >= 30 fps with margin for stalls the II=1 count ignores
 MAX_BINARY_SIMD = 64
+LARGE_ROM_BRAM36 = 32
 
 
 @dataclass(frozen=True)
@@ -122,6 +123,12 @@ class MatrixLayer:
         vals = vals.reshape(self.matrix_h, self.sf, limbs)
         return vals.reshape(self.nf, pe, self.sf, limbs).transpose(1, 0, 2, 3).reshape(pe, self.nf * self.sf, limbs)
 
+    @property
+    def rom_latency(self) -> int:
+        """Read latency asked of the weight ROM (BIND_STORAGE): 2 registered cycles for a ROM of
+        LARGE_ROM_BRAM36 blocks or more, whose BRAMs spread far over the die; 0 leaves it to HLS."""
+        return 2 if self.rom_bram36() >= LARGE_ROM_BRAM36 else 0
+
     def rom_bram36(self) -> int:
         """Estimate of BRAM36 blocks for the weight ROMs: each PE's ROM (SIMD bits wide,
         NF*SF deep) on the cheapest BRAM36 aspect ratio.  An estimate: HLS may choose LUTs."""
@@ -171,6 +178,7 @@ class HardwarePlan:
     stages: list[Stage]
     clock_mhz: float
     part: str = DEFAULT_PART
+    fifo_depths: dict = field(default_factory=dict)   # stream -> words (hls.dataflow sizes them); else 2
 
     @property
     def layers(self) -> list:
@@ -188,6 +196,13 @@ class HardwarePlan:
     @property
     def bottleneck(self) -> MatrixLayer:
         return max(self.matrices, key=lambda m: m.cycles)
+
+    @property
+    def ap_int_max_w(self) -> int:
+        """AP_INT_MAX_W for both compilers: the widest ap_uint the project uses (at least ap_int's 1024)."""
+        widths = [s.in_bits for s in self.stages] + [s.out_bits for s in self.stages]
+        widths += [m.limb_bits * m.limbs for m in self.matrices]
+        return max(1024, *widths)
 
     def fps_estimate(self) -> float:
         return self.clock_mhz * 1e6 / self.bottleneck.cycles

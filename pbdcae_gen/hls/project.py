@@ -16,6 +16,7 @@ from golden.bundle import POOL, write_bundle
 from .. import __version__
 from ..common.errors import PbdcaeError
 from .plan import HardwarePlan
+from .dataflow import stream_names
 from .render import render_sources
 
 PROJECT_FORMAT = "pbdcae-hls-project"
@@ -38,7 +39,8 @@ def project_manifest(plan: HardwarePlan, source: str, bundle_sha: str) -> dict:
     return {
         "format": PROJECT_FORMAT, "version": PROJECT_VERSION, "generator": __version__,
         "source": source, "bundle": "bundle.pbb", "bundle_sha256": bundle_sha,
-        "input_shape": [h, w, 3], "features": plan.bundle.feature_size,
+        "input_shape": [h, w, 3], "features": plan.bundle.feature_size, "ap_int_max_w": plan.ap_int_max_w,
+        "fifo_depths": {n: plan.fifo_depths.get(n, 2) for n in stream_names(plan)},
         "part": plan.part, "clock_mhz": plan.clock_mhz,
         "folding": {k: {"pe": f.pe, "simd": f.simd} for k, f in plan.folding.items()},
         "estimates": {"note": "II=1 loop-trip-count estimates, not synthesis results",
@@ -76,6 +78,31 @@ def read_manifest(folder: str | Path) -> dict:
                 and isinstance(b.get("shape"), list) and all(isinstance(v, int) for v in b["shape"])):
             raise PbdcaeError(f"{path}: boundaries[{i}] is not {{name, shape, kind: bits|integer}}")
     return man
+
+
+def project_plan(folder: str | Path, manifest: dict | None = None) -> HardwarePlan:
+    """The plan an exported project was rendered from: its bundle, folding, clock and FIFO depths."""
+    from golden import read_bundle
+    from .plan import Fold, make_plan
+    man = manifest or read_manifest(folder)
+    path = Path(folder) / MANIFEST
+    bundle_path = Path(folder) / "bundle.pbb"
+    if not bundle_path.is_file():
+        raise PbdcaeError(f"{folder}: bundle.pbb missing (not a complete exported project)")
+    try:
+        folding = {k: Fold(int(v["pe"]), int(v["simd"])) for k, v in man["folding"].items()}
+        clock = float(man["clock_mhz"])
+        depths = {str(k): int(v) for k, v in man.get("fifo_depths", {}).items()}
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise PbdcaeError(f"{path}: fields 'folding', 'clock_mhz' or 'fifo_depths' missing or malformed") from None
+    plan = make_plan(read_bundle(str(bundle_path)), folding, clock)
+    unknown = sorted(set(depths) - set(stream_names(plan)))
+    if unknown:
+        raise PbdcaeError(f"{path}: fifo_depths names stream {unknown[0]!r}, which the plan does not have")
+    if any(v < 1 for v in depths.values()):
+        raise PbdcaeError(f"{path}: fifo_depths must be at least 1")
+    plan.fifo_depths = depths
+    return plan
 
 
 def write_project(plan: HardwarePlan, out_dir: str, source: str, force: bool = False,

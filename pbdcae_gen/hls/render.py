@@ -11,6 +11,7 @@ import jinja2
 import numpy as np
 
 from .. import __version__
+from .dataflow import DEFAULT_DEPTH, fifo_storage
 from .plan import HardwarePlan, MatrixLayer
 
 KERNEL_HEADERS = ("pbdcae_types.h", "lane_mac.h", "weight_storage.h", "activations.h", "mvau.h",
@@ -49,15 +50,18 @@ def _stream_type(bits: int) -> str:
     return f"ap_uint<{bits}>" if bits else "axis_beat_t"
 
 
-def weights_header(env, m: MatrixLayer, source: str) -> str:
-    thresholds = None if m.integer_output else _c_rows(m.hw_thresholds(), str)
-    domain = ("popcount domain: popcount(XNOR) >= ceil((T + fan_in) / 2) for the +-1 threshold T"
-              if m.lane_bits == 1 else "signed sum of +-pixel, the +-1 threshold T itself")
-    return env.get_template("weights.h.j2").render(
-        version=__version__, m=m,
+def rom_initializers(env, m: MatrixLayer, source: str) -> dict[str, str]:
+    """{file name: text} of a layer's ROM initializers (src/weights/), included by its stage function."""
+    out = {f"{m.name}_weights.inc": env.get_template("weights.inc.j2").render(
+        version=__version__, m=m, summary=f"{m.matrix_h} channels x {m.matrix_w} lanes, {m.fold}, from {source}",
         fan_in_order="(ky, kx, in_channel)" if m.is_conv else "(row, col, channel) of the input",
-        summary=f"{m.matrix_h} channels x {m.matrix_w} lanes, {m.fold}, from {source}",
-        weight_rows=_c_rows(m.rom_limbs(), hex), thresholds=thresholds, threshold_domain=domain)
+        weight_rows=_c_rows(m.rom_limbs(), hex))}
+    if not m.integer_output:
+        domain = ("popcount domain: popcount(XNOR) >= ceil((T + fan_in) / 2) for the +-1 threshold T"
+                  if m.lane_bits == 1 else "signed sum of +-pixel, the +-1 threshold T itself")
+        out[f"{m.name}_thresholds.inc"] = env.get_template("thresholds.inc.j2").render(
+            version=__version__, m=m, thresholds=_c_rows(m.hw_thresholds(), str), threshold_domain=domain)
+    return out
 
 
 def stage_views(plan: HardwarePlan) -> list[dict]:
@@ -69,6 +73,11 @@ def stage_views(plan: HardwarePlan) -> list[dict]:
         v["in_type"], v["out_type"] = _stream_type(s.in_bits), _stream_type(s.out_bits)
         v["in_stream"] = "pixels_in" if i == 0 else f"{plan.stages[i - 1].name}_out"
         v["out_stream"] = "features_out" if i == n - 1 else f"{s.name}_out"
+        depth = plan.fifo_depths.get(v["out_stream"], DEFAULT_DEPTH)
+        v["depth"], v["storage"] = depth, fifo_storage(depth)
+        if s.kind == "mvau":
+            m = plan.matrix(s.layer)
+            v["rom_latency"], v["rom_bram36"] = m.rom_latency, m.rom_bram36()
         views.append(v)
     return views
 
@@ -84,12 +93,11 @@ def render_sources(plan: HardwarePlan, folder: Path, source: str, boundaries: li
         shutil.copyfile(hw / "hls_templates" / k, kernels / k)
     for t in TB_STATIC:
         shutil.copyfile(hw / "tb" / t, tb / t)
-    headers = []
     for m in plan.matrices:
-        (wdir / f"{m.name}.h").write_text(weights_header(env, m, source))
-        headers.append(f"weights/{m.name}.h")
+        for name, text in rom_initializers(env, m, source).items():
+            (wdir / name).write_text(text)
     h, w, _ = plan.bundle.input_shape
-    ctx = dict(version=__version__, source=source, stages=stage_views(plan), weight_headers=headers,
+    ctx = dict(version=__version__, source=source, stages=stage_views(plan),
                layers=plan.layers, height=h, width=w, features=plan.bundle.feature_size,
                bottleneck=plan.bottleneck.name, bottleneck_cycles=plan.bottleneck.cycles)
     for name in ("config.h", "layers.h", "layers.cpp", "pbdcae_encoder.h", "pbdcae_encoder.cpp"):
@@ -97,6 +105,7 @@ def render_sources(plan: HardwarePlan, folder: Path, source: str, boundaries: li
     (tb / "tb_chain.cpp").write_text(env.get_template("tb_chain.cpp.j2").render(boundaries=boundaries, **ctx))
     clock_ns = 1000.0 / plan.clock_mhz
     common = dict(version=__version__, source=source, part=plan.part, clock_ns=f"{clock_ns:g}",
+                  ap_int_max_w=plan.ap_int_max_w,
                   clock_mhz=f"{plan.clock_mhz:g}", height=h, width=w, features=plan.bundle.feature_size,
                   estimates=plan.estimate_rows(), fps=plan.fps_estimate(), bottleneck=plan.bottleneck.name)
     (folder / "run_hls.tcl").write_text(env.get_template("run_hls.tcl.j2").render(**common))

@@ -92,11 +92,34 @@ def table_one(cfg: ModelConfig) -> str:
     return "\n".join(out)
 
 
-def estimate_table(plan) -> str:
-    """Per-layer II=1 cycle counts, labelled as estimates."""
-    out = [f"Throughput estimate at {plan.clock_mhz:g} MHz (II=1 loop trip counts, not synthesis results):",
-           f"{'layer':8} {'PE':>4} {'SIMD':>5} {'cycles/frame':>13} {'fps (estimate)':>15} {'BRAM36 (estimate)':>18}"]
+def estimate_table(plan, tp=None) -> str:
+    """Per layer: trip-count cycles, and (with tp, hls.dataflow.Throughput) the cycle model's
+    stalls and frame period.  Every figure says which kind it is."""
+    mhz = plan.clock_mhz
+    fps = lambda cycles: mhz * 1e6 / cycles          # noqa: E731
+    out = [f"Throughput at {mhz:g} MHz (not synthesis results; 'trip count' ignores stalls, "
+           f"'cycle model' simulates the DATAFLOW chain with its FIFOs):",
+           f"{'layer':8} {'PE':>4} {'SIMD':>5} {'cycles (trip count)':>20} {'fps (trip count)':>17} "
+           f"{'waits in / out (cycle model)':>29} {'BRAM36 (estimate)':>18}"]
+    waits = {}
+    if tp is not None:
+        n = tp.run.frames
+        waits = {st.name: f"{st.read_stall / n:,.0f} / {st.write_stall / n:,.0f}" for st in tp.run.stages}
     for r in plan.estimate_rows():
-        out.append(f"{r['layer']:8} {r['pe']:>4} {r['simd']:>5} {r['cycles']:>13} {r['fps']:>15.1f} {r['bram36']:>18}")
-    out.append(f"estimated frame rate: {plan.fps_estimate():.1f} fps (slowest layer {plan.bottleneck.name})")
+        out.append(f"{r['layer']:8} {r['pe']:>4} {r['simd']:>5} {r['cycles']:>20,} {r['fps']:>17.1f} "
+                   f"{waits.get(r['layer'] + '_mvau', '-'):>29} {r['bram36']:>18}")
+    out.append(f"trip-count bound: {plan.bottleneck.cycles:,} cycles per frame, {plan.fps_estimate():.1f} fps "
+               f"(slowest layer {plan.bottleneck.name}, trip count)")
+    if tp is None:
+        return "\n".join(out)
+    run = tp.run
+    deep = [f"{f.name} {f.depth}" for f in run.fifos if f.depth > 2]
+    out.append(f"FIFOs: {len(run.fifos)} streams, {len(deep)} deeper than 2 ({', '.join(deep) or 'none'}): "
+               f"{tp.fifo_lut} LUT (SRL) + {tp.fifo_bram18} BRAM18 (estimate)")
+    out.append(f"with every FIFO at depth 2 (Vitis's default): {tp.depth2_period:,.0f} cycles, "
+               f"{fps(tp.depth2_period):.1f} fps (cycle model)")
+    out.append(f"with ap_ctrl_hs (no frame overlap): {tp.no_overlap_period:,.0f} cycles, "
+               f"{fps(tp.no_overlap_period):.1f} fps (cycle model)")
+    out.append(f"first-frame latency: {run.latency:,} cycles, {run.latency / (mhz * 1e3):.2f} ms (cycle model)")
+    out.append(f"frame period: {run.period:,.0f} cycles ({fps(run.period):.1f} fps at {mhz:g} MHz, cycle model)")
     return "\n".join(out)

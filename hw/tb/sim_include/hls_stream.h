@@ -8,13 +8,20 @@
 //    next one read, visible when the top function returns) is recorded;
 //    hls_sim::check_clean() turns the records into a StreamError after a frame.
 // Streams are unbounded queues, as in Xilinx's sequential C-sim.
+//
+// It also records schedules for the cycle model (pbdcae_gen/hls/dataflow.py): between
+// begin_stage() and end_stage() every kernel loop iteration is counted (the kernels
+// call PBDCAE_LOOP_ITERATION() first thing in each pipelined loop body) and every read
+// and write is logged with the iteration it happened in.
 #ifndef PBDCAE_SIM_HLS_STREAM_H
 #define PBDCAE_SIM_HLS_STREAM_H
 #define PBDCAE_CHECKING_STREAMS 1
 
 #include <cstddef>
+#include <cstdint>
 #include <cstdio>
 #include <deque>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -42,7 +49,55 @@ inline void check_clean() {
 
 inline void forget_leftovers() { leftover_records().clear(); }
 
+// ---- schedule recording
+struct StageRecord {
+    uint64_t trips;
+    std::vector<int64_t> reads, writes;   // loop iteration of each read of its input / write of its output
+};
+
+struct Recorder {
+    bool on = false;
+    uint64_t iterations = 0;
+    std::map<std::string, std::vector<int64_t> > reads, writes;   // by stream name
+};
+
+inline Recorder& recorder() {
+    static Recorder r;
+    return r;
+}
+
+inline void tick() {
+    if (recorder().on) recorder().iterations++;
+}
+
+inline void begin_stage() {
+    Recorder& r = recorder();
+    r.on = true;
+    r.iterations = 0;
+    r.reads.clear();
+    r.writes.clear();
+}
+
+inline StageRecord end_stage(const std::string& in_stream, const std::string& out_stream) {
+    Recorder& r = recorder();
+    r.on = false;
+    StageRecord s;
+    s.trips = r.iterations;
+    s.reads = r.reads[in_stream];
+    s.writes = r.writes[out_stream];
+    return s;
+}
+
+inline void log_op(bool is_read, const std::string& stream) {
+    Recorder& r = recorder();
+    if (!r.on) return;
+    // the iteration the operation belongs to: the one counted last
+    (is_read ? r.reads : r.writes)[stream].push_back((int64_t)r.iterations - 1);
+}
+
 }  // namespace hls_sim
+
+#define PBDCAE_LOOP_ITERATION() hls_sim::tick()
 
 namespace hls {
 
@@ -70,6 +125,7 @@ class stream {
         }
         T value = queue_.front();
         queue_.pop_front();
+        hls_sim::log_op(true, name_);
         return value;
     }
     void read(T& value) { value = read(); }
@@ -78,7 +134,10 @@ class stream {
         value = read();
         return true;
     }
-    void write(const T& value) { queue_.push_back(value); }
+    void write(const T& value) {
+        queue_.push_back(value);
+        hls_sim::log_op(false, name_);
+    }
     bool write_nb(const T& value) {
         write(value);
         return true;

@@ -1,0 +1,144 @@
+"""Reading back what Vitis HLS's csynth reported on the lab machine
+(<project>/<hls project>/solution*/syn/report/*_csynth.xml): latency, interval, clock,
+resources of the top, and II / pipeline depth of each stage's loop.  These are the only
+"csynth" figures the tool shows; everything else is a trip count, a cycle model or an
+estimate."""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..common.errors import PbdcaeError
+
+TOP = "pbdcae_encoder"
+RESOURCES = ("LUT", "FF", "BRAM_18K", "DSP", "URAM")
+
+
+@dataclass
+class LoopReport:
+    name: str
+    trip_count: int | None
+    ii: int | None
+    depth: int | None
+
+
+@dataclass
+class CsynthReport:
+    path: Path
+    version: str
+    part: str
+    target_ns: float
+    estimated_ns: float | None
+    latency_cycles: tuple[int | None, int | None]     # best, worst
+    interval_cycles: tuple[int | None, int | None]    # min, max
+    resources: dict[str, int]
+    available: dict[str, int]
+    stages: dict[str, list[LoopReport]] = field(default_factory=dict)
+
+
+def find_top_report(project: str | Path) -> Path:
+    p = Path(project)
+    hits = sorted(p.glob(f"*/solution*/syn/report/{TOP}_csynth.xml")) + \
+        sorted(p.glob(f"solution*/syn/report/{TOP}_csynth.xml"))
+    if not hits:
+        raise PbdcaeError(f"{project}: no csynth report (*/solution*/syn/report/{TOP}_csynth.xml); run "
+                          f"`vitis_hls -f run_hls.tcl` in the project on the lab machine first")
+    return hits[-1]
+
+
+def _int(node, path: str) -> int | None:
+    text = node.findtext(path)
+    try:
+        return int(text) if text is not None and text.strip() not in ("", "undef", "-") else None
+    except ValueError:
+        return None
+
+
+def _float(node, path: str) -> float | None:
+    text = node.findtext(path)
+    try:
+        return float(text) if text is not None else None
+    except ValueError:
+        return None
+
+
+def _parse(path: Path):
+    try:
+        return ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise PbdcaeError(f"{path}: not a readable csynth report ({exc})") from None
+
+
+def _loops(root) -> list[LoopReport]:
+    out = []
+    for loop in root.iter():
+        if loop.find("PipelineII") is not None or (loop.find("TripCount") is not None and loop.find("Name") is not None):
+            out.append(LoopReport(loop.findtext("Name") or loop.tag, _int(loop, "TripCount"),
+                                  _int(loop, "PipelineII"), _int(loop, "PipelineDepth")))
+    return out
+
+
+def read_report(path: str | Path, stage_names: list[str] | None = None) -> CsynthReport:
+    path = Path(path)
+    root = _parse(path)
+    if root.tag != "profile" or root.find("UserAssignments") is None:
+        raise PbdcaeError(f"{path}: not a csynth report (no profile/UserAssignments)")
+    top = root.findtext("UserAssignments/TopModelName")
+    if top != TOP:
+        raise PbdcaeError(f"{path}: report of top {top!r}, expected {TOP!r}")
+    lat = root.find("PerformanceEstimates/SummaryOfOverallLatency")
+    target = _float(root, "UserAssignments/TargetClockPeriod")
+    if lat is None or target is None:
+        raise PbdcaeError(f"{path}: truncated csynth report (no SummaryOfOverallLatency or TargetClockPeriod)")
+    res = root.find("AreaEstimates/Resources")
+    avail = root.find("AreaEstimates/AvailableResources")
+    if res is None:
+        raise PbdcaeError(f"{path}: truncated csynth report (no AreaEstimates/Resources)")
+
+    def resources(node):
+        out = {}
+        for k in RESOURCES:
+            v = _int(node, k) if node is not None else None
+            if v is None and k == "DSP" and node is not None:
+                v = _int(node, "DSP48E")          # older reports
+            if v is not None:
+                out[k] = v
+        return out
+    rep = CsynthReport(path, root.findtext("ReportVersion/Version") or "?",
+                       root.findtext("UserAssignments/Part") or "?", target,
+                       _float(root, "PerformanceEstimates/SummaryOfTimingAnalysis/EstimatedClockPeriod"),
+                       (_int(lat, "Best-caseLatency"), _int(lat, "Worst-caseLatency")),
+                       (_int(lat, "Interval-min"), _int(lat, "Interval-max")), resources(res), resources(avail))
+    for name in stage_names or []:
+        f = path.parent / f"{name}_csynth.xml"
+        if f.is_file():
+            rep.stages[name] = _loops(_parse(f))
+    return rep
+
+
+def report_lines(rep: CsynthReport, plan=None, tp=None) -> list[str]:
+    """The csynth figures, with the trip count and cycle model beside them where a plan is given."""
+    mhz = 1000.0 / rep.target_ns
+    lines = [f"csynth report {rep.path} (Vitis HLS {rep.version}, {rep.part}):",
+             f"  clock: target {rep.target_ns:g} ns, estimated {rep.estimated_ns if rep.estimated_ns else '?'} ns (csynth)"]
+    imin, imax = rep.interval_cycles
+    if imax:
+        lines.append(f"  interval: {imax:,} cycles per frame ({mhz * 1e6 / imax:.1f} fps at {mhz:g} MHz, csynth)")
+    best, worst = rep.latency_cycles
+    if worst:
+        lines.append(f"  latency: {worst:,} cycles ({worst / (mhz * 1e3):.2f} ms, csynth)")
+    if plan is not None:
+        lines.append(f"  trip-count bound: {plan.bottleneck.cycles:,} cycles (trip count)")
+    if tp is not None:
+        lines.append(f"  frame period: {tp.run.period:,.0f} cycles, latency {tp.run.latency:,} cycles (cycle model)")
+    for k, v in rep.resources.items():
+        a = rep.available.get(k)
+        lines.append(f"  {k}: {v:,}" + (f" of {a:,} ({100 * v / a:.1f} %)" if a else "") + " (csynth)")
+    for name, loops in rep.stages.items():
+        for lp in loops:
+            ii = "?" if lp.ii is None else lp.ii
+            flag = "" if lp.ii in (None, 1) else "   <-- II > 1"
+            lines.append(f"  {name}/{lp.name}: II {ii}, depth {lp.depth if lp.depth is not None else '?'}, "
+                         f"trip count {lp.trip_count if lp.trip_count is not None else '?'} (csynth){flag}")
+    return lines

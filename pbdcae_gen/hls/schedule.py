@@ -1,0 +1,103 @@
+"""The read/write schedule of each kernel loop, as the cycle model (dataflow.py) needs it:
+for one frame, the iterations that read or write a stream word and which word.  One
+function per kernel kind, each a transcription of the loop in hw/hls_templates; the
+tests check every one against the schedule the C-sim records from the kernel itself
+(tb/sim_include/hls_stream.h counts loop iterations and stream operations)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .plan import HardwarePlan, MatrixLayer, Stage
+
+# Pipeline depth of each kernel's loop (issue to write commit), cycles: an assumption of the
+# cycle model (a csynth report gives the real ones), small against any frame period.
+LATENCY = {"read_pixels": 2, "window": 3, "split": 2, "pool": 3, "mvau": 6, "write_features": 2}
+
+
+@dataclass
+class Schedule:
+    trips: int            # loop iterations per frame
+    reads: np.ndarray     # iteration of the k-th read (increasing)
+    writes: np.ndarray    # iteration of the k-th write
+
+    def events(self):
+        """(iterations, read word or -1, write word or -1) of the iterations that do I/O, plus the last."""
+        its = np.union1d(np.union1d(self.reads, self.writes), [self.trips - 1]).astype(np.int64)
+        rtok = np.full(len(its), -1, np.int64)
+        wtok = np.full(len(its), -1, np.int64)
+        rtok[np.searchsorted(its, self.reads)] = np.arange(len(self.reads))
+        wtok[np.searchsorted(its, self.writes)] = np.arange(len(self.writes))
+        return its, rtok, wtok
+
+
+def _every(n: int) -> np.ndarray:
+    return np.arange(n, dtype=np.int64)
+
+
+def read_pixels(pixels: int) -> Schedule:
+    """axis_to_pixels: a beat in and a pixel word out every iteration."""
+    return Schedule(pixels, _every(pixels), _every(pixels))
+
+
+def window(rows: int, cols: int, words_per_tap: int) -> Schedule:
+    """sliding_window_3x3: positions (r, c) over (rows+1) x (cols+1); a position that emits
+    (r, c >= 1) takes 9 * words_per_tap iterations, each writing; any other takes one.  The
+    first iteration at a position reads when (r, c) lies inside the map."""
+    wpp = 9 * words_per_tap
+    r, c = np.meshgrid(np.arange(rows + 1), np.arange(cols + 1), indexing="ij")
+    r, c = r.ravel(), c.ravel()
+    emits = (r >= 1) & (c >= 1)
+    length = np.where(emits, wpp, 1)
+    start = np.concatenate([[0], np.cumsum(length)[:-1]])
+    reads = start[(r < rows) & (c < cols)]
+    writes = (start[emits][:, None] + np.arange(wpp)[None, :]).ravel()
+    return Schedule(int(length.sum()), reads.astype(np.int64), writes.astype(np.int64))
+
+
+def mvau(num_vectors: int, nf: int, sf: int) -> Schedule:
+    """mvau: iteration i = (vector, nf, sf); reads while nf == 0, writes at the last (nf, sf)."""
+    i = _every(num_vectors * nf * sf)
+    fold = (i // sf) % nf
+    return Schedule(len(i), i[fold == 0], i[(i % (nf * sf)) == nf * sf - 1])
+
+
+def pool(rows: int, cols: int) -> Schedule:
+    """maxpool_3x3s2: reads every iteration; writes at even c >= 2 of even rows r >= 2 inside the output."""
+    out_rows, out_cols = (rows - 3) // 2 + 1, (cols - 3) // 2 + 1
+    i = _every(rows * cols)
+    r, c = i // cols, i % cols
+    w = (c % 2 == 0) & (c >= 2) & ((c - 2) // 2 < out_cols) & (r % 2 == 0) & (r >= 2) & ((r - 2) // 2 < out_rows)
+    return Schedule(len(i), i, i[w])
+
+
+def split(in_words: int, parts: int) -> Schedule:
+    """split_words: reads every parts-th iteration, writes every iteration."""
+    i = _every(in_words * parts)
+    return Schedule(len(i), i[i % parts == 0], i)
+
+
+def write_features(features: int) -> Schedule:
+    """integers_to_axis: reads once, writes a beat every iteration."""
+    return Schedule(features, np.zeros(1, np.int64), _every(features))
+
+
+def stage_schedule(plan: HardwarePlan, s: Stage) -> Schedule:
+    if s.kind == "pool":
+        h, w, _ = plan.bundle.layer(s.layer).in_shape
+        return pool(h, w)
+    m: MatrixLayer = plan.matrix(s.layer)
+    if s.kind == "read_pixels":
+        h, w, _ = plan.bundle.input_shape
+        return read_pixels(h * w)
+    if s.kind == "window":
+        h, w, cin = m.layer.in_shape
+        return window(h, w, cin // m.fold.simd)
+    if s.kind == "mvau":
+        return mvau(m.num_vectors, m.nf, m.sf)
+    if s.kind == "split":
+        return split(m.in_words, m.in_word_bits // (m.fold.simd * m.lane_bits))
+    if s.kind == "write_features":
+        return write_features(m.matrix_h)
+    raise ValueError(f"stage {s.name}: unknown kind {s.kind!r}")

@@ -1,0 +1,99 @@
+"""The cycle model of the DATAFLOW chain: its schedules are the kernels' own, it finds the
+depth-2 stall and the depths that remove it, and it names a deadlock instead of hanging."""
+import re
+
+import numpy as np
+import pytest
+
+from pbdcae_gen.common.errors import PbdcaeError
+from pbdcae_gen.hls import dataflow, schedule
+from pbdcae_gen.hls.plan import Fold, make_plan
+from pbdcae_gen.hls.project import project_plan
+from pbdcae_gen.vision.config import ModelConfig
+from pbdcae_gen.vision.export import model_to_bundle
+
+from conftest import frames_for, get_model
+from test_cli import assert_clean_error, run
+
+ODD = ModelConfig(13, 9, (4, 9), (), 5)
+CASES = [("tiny", None), ("tiny", {"conv1": Fold(5, 1), "conv2": Fold(7, 1), "fc1": Fold(37, 7), "fc2": Fold(3, 1)}),
+         ("small", None), ("small", {"conv1": Fold(2, 1), "conv2": Fold(10, 3), "conv3": Fold(11, 70),
+                                     "fc1": Fold(5, 11), "fc2": Fold(10, 65)}),
+         (ODD, None), (ODD, {"conv1": Fold(2, 3), "conv2": Fold(3, 2), "fc1": Fold(5, 9)})]
+
+
+@pytest.mark.csim
+@pytest.mark.parametrize("cfg,folding", CASES, ids=["tiny", "tiny-alt", "small", "small-alt", "odd", "odd-alt"])
+def test_every_kernel_schedule_is_the_one_the_model_uses(project_factory, cfg, folding):
+    from pbdcae_gen.hls import csim
+    project, _ = project_factory(cfg, folding=folding, vectors=1)
+    plan = project_plan(project)
+    recorded = csim.CSim(project).record_schedules(frames_for(cfg, 1)[-1])
+    assert [r["name"] for r in recorded] == [s.name for s in plan.stages]
+    kinds = set()
+    for stage, rec in zip(plan.stages, recorded):
+        want = schedule.stage_schedule(plan, stage)
+        assert rec["trips"] == want.trips, stage.name
+        assert np.array_equal(rec["reads"], want.reads), f"{stage.name}: reads"
+        assert np.array_equal(rec["writes"], want.writes), f"{stage.name}: writes"
+        kinds.add(stage.kind)
+    assert kinds == {"read_pixels", "window", "mvau", "pool", "split", "write_features"}
+
+
+def test_paper_preset_depth2_stall_and_sized_fifos():
+    plan = make_plan(model_to_bundle(get_model("paper")))
+    trip = plan.bottleneck.cycles
+    names = dataflow.stream_names(plan)
+    depth2 = dataflow.run_model(plan, {n: 2 for n in names})
+    assert depth2.deadlock is None and depth2.period >= 1.5 * trip
+    tp = dataflow.sized(plan)
+    assert tp.run.period <= 1.01 * trip and tp.run.period <= tp.unbounded_period * (1 + dataflow.TOLERANCE)
+    assert tp.depth2_period == depth2.period and tp.no_overlap_period > tp.run.period
+    assert max(plan.fifo_depths.values()) <= 64          # bursts absorbed after the pools, in pool words
+    # the sizing is minimal: one word less on any grown stream misses the period
+    for n, d in plan.fifo_depths.items():
+        if d > 2:
+            assert dataflow.run_model(plan, {n: d - 1}).period > tp.unbounded_period * (1 + dataflow.TOLERANCE)
+
+
+def test_a_mismatched_stage_is_a_named_deadlock(monkeypatch):
+    plan = make_plan(model_to_bundle(get_model("tiny")))
+    real = schedule.stage_schedule
+
+    def short_pool(p, s):
+        sch = real(p, s)
+        if s.name == "pool1":                       # one word too few
+            sch = schedule.Schedule(sch.trips, sch.reads, sch.writes[:-1])
+        return sch
+    monkeypatch.setattr(dataflow, "stage_schedule", short_pool)
+    r = dataflow.run_model(plan, frames=1)
+    assert r.deadlock and "stage conv2_window" in r.deadlock and "pool1_out" in r.deadlock
+    assert "pool1 stopped after writing 109" in r.deadlock
+    with pytest.raises(PbdcaeError, match="deadlock"):
+        dataflow.require(r)
+
+
+@pytest.mark.csim
+def test_exported_top_carries_the_sized_depths_and_ap_ctrl_chain(tmp_path):
+    from pbdcae_gen.vision.checkpoint import save_checkpoint
+    save_checkpoint(get_model("small"), str(tmp_path / "m.pt"))
+    rc, out, err = run("export", "m.pt", "-o", "hls", "--fifo-depth", "conv1_window_out=7", "--vectors", "1",
+                       cwd=tmp_path)
+    assert rc == 0, err
+    assert re.search(r"frame period: [\d,]+ cycles \([\d.]+ fps at 200 MHz, cycle model\)", out)
+    top = (tmp_path / "hls" / "src" / "pbdcae_encoder.cpp").read_text()
+    assert "#pragma HLS INTERFACE ap_ctrl_chain port=return bundle=control" in top
+    assert "#pragma HLS STREAM variable=conv1_window_out depth=7" in top
+    assert "#pragma HLS STREAM variable=pool1_out depth=8" in top       # the small preset's sized burst
+    rc, out, err = run("dataflow", "hls", cwd=tmp_path)
+    assert rc == 0, err
+    assert re.fullmatch(r"frame period: [\d,]+ cycles \([\d.]+ fps at 200 MHz, cycle model\)",
+                        out.strip().splitlines()[-1])
+    for args, needle in ((("dataflow", "m.pt"), "not a generated HLS project"),
+                         (("dataflow", "hls", "--fifo-depth", "nope=4"), "no stream 'nope'"),
+                         (("dataflow", "hls", "--fifo-depth", "pool1_out=0"), "at least 1"),
+                         (("dataflow", "hls", "--frames", "1"), "--frames 1"),
+                         (("export", "m.pt", "-o", "x", "--fifo-depth", "pool1_out"), "expected STREAM=WORDS")):
+        rc, out, err = run(*args, cwd=tmp_path)
+        assert_clean_error(rc, err, needle)
+    assert not (tmp_path / "x").exists()
