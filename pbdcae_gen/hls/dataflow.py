@@ -243,5 +243,9 @@ def throughput(plan: HardwarePlan, info: dict | None = None) -> Throughput:
     for f in run.fifos:
         c = fifo_cost(f.depth, f.bits)
         lut, bram = lut + c["lut"], bram + c["bram18"]
+    plan.modelled = {"note": "cycle model (pbdcae_gen/hls/dataflow.py), not synthesis results",
+                     "period_cycles": run.period, "latency_cycles": run.latency,
+                     "fps": run.fps(plan.clock_mhz), "depth2_period_cycles": info["depth2_period"],
+                     "no_overlap_period_cycles": hs, "fifo_lut_estimate": lut, "fifo_bram18_estimate": bram}
     return Throughput(plan.bottleneck.cycles, run, info["depth2_period"], info["unbounded_period"], hs, lut, bram,
                       info.get("runs", 0))

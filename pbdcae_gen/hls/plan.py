@@ -179,6 +179,7 @@ class HardwarePlan:
     clock_mhz: float
     part: str = DEFAULT_PART
     fifo_depths: dict = field(default_factory=dict)   # stream -> words (hls.dataflow sizes them); else 2
+    modelled: dict = field(default_factory=dict)      # cycle-model figures hls.dataflow.throughput recorded
 
     @property
     def layers(self) -> list:

@@ -46,6 +46,7 @@ def project_manifest(plan: HardwarePlan, source: str, bundle_sha: str) -> dict:
         "estimates": {"note": "II=1 loop-trip-count estimates, not synthesis results",
                       "layers": plan.estimate_rows(), "fps": plan.fps_estimate(),
                       "bottleneck": plan.bottleneck.name},
+        "cycle_model": plan.modelled,
         "boundaries": boundary_specs(plan),
         "stages": [s.name for s in plan.stages],
     }

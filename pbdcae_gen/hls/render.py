@@ -107,6 +107,8 @@ def render_sources(plan: HardwarePlan, folder: Path, source: str, boundaries: li
     common = dict(version=__version__, source=source, part=plan.part, clock_ns=f"{clock_ns:g}",
                   ap_int_max_w=plan.ap_int_max_w,
                   clock_mhz=f"{plan.clock_mhz:g}", height=h, width=w, features=plan.bundle.feature_size,
-                  estimates=plan.estimate_rows(), fps=plan.fps_estimate(), bottleneck=plan.bottleneck.name)
+                  estimates=plan.estimate_rows(), fps=plan.fps_estimate(), bottleneck=plan.bottleneck.name,
+                  modelled=plan.modelled,
+                  deep_fifos=", ".join(f"{n} {d}" for n, d in plan.fifo_depths.items() if d > 2) or "none")
     (folder / "run_hls.tcl").write_text(env.get_template("run_hls.tcl.j2").render(**common))
     (folder / "README.md").write_text(env.get_template("README.md.j2").render(**common))
