@@ -44,6 +44,7 @@ demo: install
 bench: install
 	$(PY) benchmarks/bench_core.py
 	$(PY) benchmarks/bench_dataflow.py
+	$(PY) benchmarks/bench_cpu.py
 	$(PY) benchmarks/bench_data.py
 	$(PY) benchmarks/bench_policy.py
 

@@ -83,6 +83,17 @@ def cmd_hls_report(args) -> None:
         print(line)
 
 
+def cmd_bench_cpu(args) -> None:
+    from .artefacts import open_encoder
+    from .runtime.cpu_bench import bench_cpu
+    if args.frames < 1 or args.threads < 1:
+        raise PbdcaeError(f"--frames and --threads must be >= 1 (got {args.frames}, {args.threads})")
+    bundle, source = open_encoder(args.model)
+    for line in bench_cpu(bundle, source, args.model, frames=args.frames, threads=args.threads, isa=args.isa,
+                          torch_reference=not args.no_torch):
+        print(line)
+
+
 def cmd_dataflow(args) -> None:
     from .artefacts import open_project
     from .hls import dataflow
@@ -410,7 +421,8 @@ def parser() -> argparse.ArgumentParser:
                            ("rollout", "closed loop in the synthetic demonstrator")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--policy", required=True, help="`train lstm` run folder, or an exported folder with host/")
-        p.add_argument("--backend", default="golden", choices=["torch", "golden", "csim", "board"])
+        p.add_argument("--backend", default="golden", choices=["torch", "golden", "cpu", "csim", "board"],
+                       help="encoder: torch (float reference), golden (numpy), cpu (bit-packed C++), csim, board")
         p.add_argument("--color", default="rgb", choices=["rgb", "bgr"], help="channel order of the frames")
         p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
         p.add_argument("--max-joint-step", type=float, default=0.0,
@@ -426,6 +438,15 @@ def parser() -> argparse.ArgumentParser:
             p.add_argument("-o", "--output")
             p.add_argument("--quiet", action="store_true")
             p.set_defaults(func=cmd_rollout)
+
+    bench = sub.add_parser("bench", help="speed measurements").add_subparsers(dest="bench_command", required=True)
+    p = bench.add_parser("cpu", help="the bit-packed CPU encoder: ms per frame and per layer, beside torch and golden")
+    p.add_argument("model", help="DCAE run, checkpoint, bundle or exported project")
+    p.add_argument("--frames", type=int, default=50, help="timed frames per encoder")
+    p.add_argument("--threads", type=int, default=1, help="CPU encoder (and torch) threads")
+    p.add_argument("--isa", default="auto", choices=["auto", "avx512", "portable"])
+    p.add_argument("--no-torch", action="store_true", help="skip the torch reference (no checkpoint needed)")
+    p.set_defaults(func=cmd_bench_cpu)
 
     p = sub.add_parser("dataflow", help="run the cycle model of an exported project: stalls, FIFO high-water, period")
     p.add_argument("project")

@@ -134,7 +134,7 @@ def test_features_are_the_golden_integers_and_a_mismatch_is_refused(tiny_runs, m
         out["fc2"] = out["fc2"] + 1
         return out
     monkeypatch.setattr(golden, "run_encoder", off_by_one)
-    with pytest.raises(PbdcaeError, match="torch and golden feature integers differ"):
+    with pytest.raises(PbdcaeError, match="(cpu|torch) and golden feature integers differ"):
         features_mod.extract(model, str(data), progress=False, cache=False)
 
 
@@ -172,21 +172,22 @@ def test_tiny_policy_path_end_to_end(tiny_runs, capsys):
     assert set(b) == {"mean_posture", "mean_trajectory", "scene_floor_estimate"} and b["scene_floor_estimate"] > 0
     assert (root / "eval" / "joints.png").is_file()
     outs = {}
-    for backend in ("torch", "golden", "csim"):
+    for backend in ("torch", "golden", "cpu", "csim"):
         capsys.readouterr()
         assert main(["run", "--policy", str(root / "pb-lstm"), "--backend", backend, "--data", str(data),
                      "--episode", "2"]) == 0
         outs[backend] = capsys.readouterr().out.splitlines()[0].split(": ", 1)[1]
-    assert outs["torch"] == outs["golden"] == outs["csim"]       # same integers, same joints
+    assert outs["torch"] == outs["golden"] == outs["cpu"] == outs["csim"]   # same integers, same joints
     assert main(["run", "--policy", str(root / "fp-lstm"), "--backend", "golden", "--data", str(data)]) == 2
     assert "float, it has no hardware path" in capsys.readouterr().err
     # one deployable folder: HLS project + host/ policy files; the policy runs from it
     assert main(["export", str(root / "pb-lstm"), "-o", str(root / "deploy"), "--vectors", "1"]) == 0
     assert (root / "deploy" / "host" / "lstm.npz").is_file()
     capsys.readouterr()
-    assert main(["run", "--policy", str(root / "deploy"), "--backend", "golden", "--data", str(data),
-                 "--episode", "2"]) == 0
-    assert capsys.readouterr().out.splitlines()[0].split(": ", 1)[1] == outs["golden"]
+    for backend in ("golden", "cpu"):
+        assert main(["run", "--policy", str(root / "deploy"), "--backend", backend, "--data", str(data),
+                     "--episode", "2"]) == 0
+        assert capsys.readouterr().out.splitlines()[0].split(": ", 1)[1] == outs["golden"]
     assert main(["rollout", "--policy", str(root / "pb-lstm"), "--episodes", "2", "--steps", "30",
                  "-o", str(root / "roll"), "--quiet"]) == 0
     roll = json.loads((root / "roll" / "rollouts.json").read_text())

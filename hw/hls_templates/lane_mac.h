@@ -5,12 +5,20 @@
 
 namespace pbdcae {
 
-// Set bits of a Bits-wide word, 64-bit limb by limb with the SWAR reduction:
-// shifts, masks and adds only (no multiplier), so HLS builds a small adder tree
-// and g++ runs it on native 64-bit integers.
+// Set bits of a Bits-wide word.  Up to 16 bits, one add per lane: HLS balances them into a
+// tree as narrow as the word.  Wider words go 64-bit limb by limb with the SWAR reduction
+// (shifts, masks and adds, no multiplier), which g++ runs on native integers.
 template <unsigned Bits, unsigned CountBits>
 ap_uint<CountBits> popcount(const ap_uint<Bits>& x) {
 #pragma HLS INLINE
+    if (Bits <= 16) {
+        ap_uint<CountBits> lanes = 0;
+        for (unsigned l = 0; l < Bits; l++) {
+#pragma HLS UNROLL
+            lanes += x[l];
+        }
+        return lanes;
+    }
     const unsigned Limbs = (Bits + 63) / 64;
     ap_uint<CountBits> total = 0;
     for (unsigned l = 0; l < Limbs; l++) {

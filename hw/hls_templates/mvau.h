@@ -50,6 +50,7 @@ void mvau(hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& in,
 #pragma HLS ARRAY_PARTITION variable=acc complete
     ap_uint<OutWordBits> out_word = 0;
     unsigned sf = 0, nf = 0;
+    unsigned tile = 0;                             // nf * SF + sf, counted rather than multiplied
     for (unsigned i = 0; i < Cfg::NumVectors * NF * SF; i++) {
 #pragma HLS PIPELINE II=1
         PBDCAE_LOOP_ITERATION();
@@ -62,7 +63,7 @@ void mvau(hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& in,
         }
         ap_uint<Cfg::SIMD> w[Cfg::PE];
 #pragma HLS ARRAY_PARTITION variable=w complete
-        weights.fetch(nf * SF + sf, w);
+        weights.fetch(tile, w);
         for (unsigned pe = 0; pe < Cfg::PE; pe++) {
 #pragma HLS UNROLL
             typename Mac::acc_t partial = Mac::dot(w[pe], x);
@@ -80,6 +81,7 @@ void mvau(hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& in,
             out_word.range(OutWordBits - 1, OutWordBits - FoldBits) = fold;
             if (nf == NF - 1) out.write(out_word);
         }
+        tile = (tile + 1 == NF * SF) ? 0 : tile + 1;
         if (++sf == SF) {
             sf = 0;
             if (++nf == NF) nf = 0;

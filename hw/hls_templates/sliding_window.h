@@ -27,7 +27,8 @@ template <class Cfg>
 void sliding_window_3x3(hls::stream<ap_uint<Cfg::IFMChannels * Cfg::LaneBits> >& in,
                         hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& out) {
     static_assert(Cfg::IFMChannels % Cfg::SIMD == 0, "sliding_window_3x3: SIMD must divide IFMChannels");
-    static_assert(Cfg::Rows >= 1 && Cfg::Cols >= 1, "sliding_window_3x3: empty map");
+    static_assert(Cfg::Rows >= 1 && Cfg::Cols >= 3,
+                  "sliding_window_3x3: at least 3 columns (the line buffer's DEPENDENCE needs Cols + 1 > 3)");
     const unsigned Rows = Cfg::Rows, Cols = Cfg::Cols, Channels = Cfg::IFMChannels;
     const unsigned SIMD = Cfg::SIMD, LaneBits = Cfg::LaneBits;
     const unsigned PixelBits = Channels * LaneBits;

@@ -169,13 +169,13 @@ def _load_extension(path: Path, name: str):
     return _loaded[key]
 
 
-def host_extension(source: Path, name: str):
-    """A host-side pybind11 module (hw/tb/<source>, e.g. the cycle model) compiled once per
+def host_extension(source: Path, name: str, extra_flags: tuple = ()):
+    """A host-side pybind11 module (the cycle model, the CPU encoder) compiled once per
     source/compiler/Python/pybind11 version into cache_dir(), then imported."""
     cxx = os.environ.get("CXX", "g++")
     if shutil.which(cxx) is None:
         raise PbdcaeError(f"{source.name} needs a C++ compiler: {cxx!r} not found (set CXX)")
-    flags = ["-std=c++14", "-O2", *WARNINGS, "-fPIC", "-fvisibility=hidden", "-shared",
+    flags = ["-std=c++14", "-O2", *WARNINGS, *extra_flags, "-fPIC", "-fvisibility=hidden", "-shared",
              "-isystem", _pybind11_include(), "-isystem", sysconfig.get_paths()["include"]]
     key = _digest([source.read_bytes(), " ".join(flags).encode(), _compiler_id(cxx)])
     ext = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
@@ -183,8 +183,10 @@ def host_extension(source: Path, name: str):
     if not final.is_file():
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=final.parent))
+        log = cache_dir() / f"{name}-build.log"          # kept: the error names it
+        log.unlink(missing_ok=True)
         try:
-            _run_jobs([[cxx, *flags, str(source), "-o", str(tmp / final.name)]], 1, tmp / "build.log")
+            _run_jobs([[cxx, *flags, str(source), "-o", str(tmp / final.name)]], 1, log)
             os.replace(tmp / final.name, final)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)

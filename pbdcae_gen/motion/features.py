@@ -50,21 +50,40 @@ def encode_frames(model: PBDCAE, frames: np.ndarray, bundle=None) -> np.ndarray:
     return model.encode(frames_to_tensor(frames)).numpy().astype(np.float32)
 
 
-def check_against_golden(model: PBDCAE, bundle, frames: np.ndarray, where: str) -> None:
+def check_against_golden(integers_fn, bundle, frames: np.ndarray, where: str, backend: str = "torch") -> None:
     from golden import run_encoder
-    ints = feature_integers(model, frames)
-    name = f"fc{len(model.fcs)}"
+    ints = integers_fn(frames)
+    name = bundle.layers[-1].name
     for k, frame in enumerate(frames):
         ref = run_encoder(bundle, frame)[name]
         if not np.array_equal(ints[k], ref):
             n = int(np.sum(ints[k] != ref))
-            raise PbdcaeError(f"{where}: frame {k} of the check sample: torch and golden feature integers differ "
+            raise PbdcaeError(f"{where}: frame {k} of the check sample: {backend} and golden feature integers differ "
                               f"in {n} of {ref.size} values; refusing to train on features the FPGA would not produce")
 
 
+def integer_backend(model: PBDCAE, bundle, backend: str = "auto"):
+    """(name, frames -> feature integers) for a binary encoder: the bit-packed CPU encoder
+    (runtime/cpu_encoder.py; 'auto' takes it when it builds here), else torch."""
+    if backend not in ("auto", "cpu", "torch"):
+        raise PbdcaeError(f"feature backend {backend!r}: expected auto, cpu or torch")
+    if backend != "torch":
+        from ..runtime.cpu_encoder import CpuEncoder
+        try:
+            enc = CpuEncoder(bundle, threads=max(1, min(4, os.cpu_count() or 1)))
+        except PbdcaeError:
+            if backend == "cpu":
+                raise
+        else:
+            return "cpu", lambda frames: np.stack([enc.integers(f) for f in frames])
+    return "torch", lambda frames: feature_integers(model, frames)
+
+
 def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, progress: bool = True,
-            cache: bool = True) -> dict[str, np.ndarray]:
-    """Features of every episode of `data`: {episode name: (T, features) float32}."""
+            cache: bool = True, backend: str = "auto") -> dict[str, np.ndarray]:
+    """Features of every episode of `data`: {episode name: (T, features) float32}.  Binary
+    encoders run on `backend` (integer_backend), every one checked against golden on a sample."""
+    from golden import features
     from tqdm import tqdm
     bundle = None
     if model.binary_encoder:
@@ -77,6 +96,8 @@ def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, pr
         with np.load(cache_path) as z:
             return {k: z[k] for k in z.files}
     out = {}
+    if bundle is not None:
+        name, integers = integer_backend(model, bundle, backend)
     with DemoFile(data) as demos:
         if (demos.height, demos.width) != (model.cfg.height, model.cfg.width):
             raise PbdcaeError(f"{data}: frames are {demos.height}x{demos.width}, the encoder expects "
@@ -86,14 +107,15 @@ def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, pr
             picks = [(names[i % len(names)], None) for i in range(check_frames)]
             sample = np.stack([demos.frames(n, (demos.episode(n).length * (i + 1)) // (check_frames + 1))
                                for i, (n, _) in enumerate(picks)])
-            check_against_golden(model, bundle, sample, f"{data}: feature extraction")
+            check_against_golden(integers, bundle, sample, f"{data}: feature extraction", name)
         total = sum(e.length for e in demos.episodes)
         bar = tqdm(total=total, desc="features", unit="frame", disable=not progress, leave=False)
         for e in demos.episodes:
             feats = []
             for i in range(0, e.length, batch):
                 frames = demos.frames(e.name, slice(i, min(i + batch, e.length)))
-                feats.append(encode_frames(model, frames, bundle))
+                feats.append(features(bundle, integers(frames)) if bundle is not None
+                             else encode_frames(model, frames))
                 bar.update(len(frames))
             out[e.name] = np.concatenate(feats)
         bar.close()

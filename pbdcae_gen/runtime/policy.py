@@ -7,8 +7,9 @@
 frame: uint8 (H, W, 3) of any size, RGB (color="bgr" for BGR cameras, e.g. OpenCV);
 it is centre-cropped and resized to the encoder's input (data/preprocess.py).
 Encoder backends: 'torch' (the float reference: torch model in eval mode),
-'golden' (numpy bit-exact model), 'csim' (the generated HLS C++ compiled with
-g++), 'board' (the ZCU102 driver: a slot that a later issue fills).  Binary
+'golden' (numpy bit-exact model), 'cpu' (the bit-packed C++ encoder,
+runtime/cpu_encoder.py, bit-exact and the fastest), 'csim' (the generated HLS C++
+compiled with g++), 'board' (the ZCU102 driver: a slot that a later issue fills).  Binary
 encoders give integers, turned into features by the host affine; the fp
 variant only runs on 'torch'.  The LSTM step is the numpy runtime
 (golden/lstm.py) that the board's ARM runs, on the arrays `export` writes.
@@ -27,7 +28,7 @@ from ..common.errors import PbdcaeError
 from ..data.preprocess import to_model_input
 from ..robot import GRIPPER_NAME, JOINT_NAMES, gripper_index, joint_slice
 
-BACKENDS = ("torch", "golden", "csim", "board")
+BACKENDS = ("torch", "golden", "cpu", "csim", "board")
 
 
 def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
@@ -110,12 +111,14 @@ class Policy:
                               f"{lstm.info['features']}")
         if backend == "golden":
             fn = _golden_encoder(bundle)
+        elif backend == "cpu":
+            fn = _cpu_encoder(bundle)
         elif backend == "csim":
             fn = _csim_encoder(bundle, project)
         elif backend == "board":
             fn = _board_encoder()
         else:
-            raise PbdcaeError(f"--backend {backend!r}: a policy folder runs golden, csim or board "
+            raise PbdcaeError(f"--backend {backend!r}: a policy folder runs golden, cpu, csim or board "
                               f"(torch needs the training run)")
         h, w, _ = bundle.input_shape
         return cls(lstm, fn, (h, w), color, backend)
@@ -172,6 +175,8 @@ def make_encoder(backend: str, encoder, project: str | None):
     bundle = model_to_bundle(encoder)
     if backend == "golden":
         return _golden_encoder(bundle)
+    if backend == "cpu":
+        return _cpu_encoder(bundle)
     if backend == "csim":
         if project is None:
             project = _cached_project(bundle)
@@ -190,6 +195,13 @@ def _csim_encoder(bundle, project):
     from ..hls.csim import CSim
     sim = CSim(project)
     return lambda frame: features(bundle, sim.run_top(frame))
+
+
+def _cpu_encoder(bundle, threads: int = 1):
+    from golden import features
+    from .cpu_encoder import CpuEncoder
+    enc = CpuEncoder(bundle, threads=threads)
+    return lambda frame: features(bundle, enc.integers(frame))
 
 
 def _board_encoder():
