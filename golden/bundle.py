@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -117,13 +118,23 @@ def write_bundle(bundle: Bundle, path: str) -> None:
     }
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=".bundle-", dir=folder)
+
+    def member(name: str) -> zipfile.ZipInfo:
+        # a fixed timestamp and mode: the same bundle gives the same bytes (bundle_sha256 means something)
+        info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+        info.compress_type = zipfile.ZIP_DEFLATED
+        info.external_attr = 0o644 << 16
+        return info
     try:
         with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as zf:
-            zf.writestr("manifest.json", json.dumps(manifest, indent=1))
-            for name, arr in arrays.items():
+            zf.writestr(member("manifest.json"), json.dumps(manifest, indent=1, sort_keys=True))
+            for name in sorted(arrays):
                 buf = io.BytesIO()
-                np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
-                zf.writestr(name, buf.getvalue())
+                np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+                zf.writestr(member(name), buf.getvalue())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -153,7 +164,7 @@ def read_bundle(path: str) -> Bundle:
     """Read and check a bundle; every inconsistency is a BundleError naming the field."""
     try:
         return _read_bundle(path)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         if isinstance(exc, BundleError):
             raise
         raise BundleError(f"{path}: manifest.json is malformed (missing or invalid field {exc})") from None
@@ -170,16 +181,25 @@ def _read_bundle(path: str) -> Bundle:
             man = json.loads(zf.read("manifest.json"))
         except ValueError as exc:
             raise BundleError(f"{path}: manifest.json is not JSON ({exc})") from None
+        _need(isinstance(man, dict), path, "manifest.json is not a JSON object")
         _need(man.get("format") == FORMAT_NAME, path, f"format is {man.get('format')!r}, expected {FORMAT_NAME!r}")
         _need(man.get("version") == FORMAT_VERSION, path,
               f"version {man.get('version')!r} is not supported (this reader knows {FORMAT_VERSION})")
         inp = man["input"]
         input_shape = (int(inp["height"]), int(inp["width"]), int(inp["channels"]))
         _need(input_shape[2] == 3 and inp.get("dtype") == "uint8", path, "input must be uint8 with 3 channels")
+        _need(all(0 < v <= 4096 for v in input_shape[:2]), path, f"input {input_shape[:2]}: expected 1..4096 pixels a side")
+        _need(isinstance(man["layers"], list) and all(isinstance(e, dict) for e in man["layers"]), path,
+              "'layers' must be a list of objects")
         layers = []
         shape = input_shape
         for i, e in enumerate(man["layers"]):
             where = f"layers[{i}] ({e.get('name')})"
+            name = e.get("name")
+            # names become C++ identifiers in a generated project: letters, digits, underscore
+            _need(isinstance(name, str) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", name) is not None, path,
+                  f"{where}: name must be an identifier of at most 64 characters")
+            _need(name not in {lay.name for lay in layers}, path, f"{where}: name {name!r} is used twice")
             kind = e.get("kind")
             _need(kind in (CONV, POOL, DENSE), path, f"{where}: unsupported kind {kind!r}")
             in_shape, out_shape = tuple(e["in_shape"]), tuple(e["out_shape"])
@@ -212,4 +232,5 @@ def _read_bundle(path: str) -> Bundle:
         aff = man["host_affine"]
         scale = _read_array(zf, path, aff["scale"], "<f4", (n_feat,))
         shift = _read_array(zf, path, aff["shift"], "<f4", (n_feat,))
+        _need(bool(np.all(np.isfinite(scale)) and np.all(np.isfinite(shift))), path, "host_affine has NaN/inf values")
         return Bundle(input_shape, layers, scale, shift, man.get("source", {}))

@@ -27,6 +27,14 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 
 class LstmRuntime:
     def __init__(self, arrays: dict, where: str = "lstm.npz"):
+        try:
+            self._init(arrays, where)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            if isinstance(exc, LstmFileError):
+                raise
+            raise LstmFileError(f"{where}: malformed policy file ({type(exc).__name__}: {exc})") from None
+
+    def _init(self, arrays: dict, where: str) -> None:
         self.where = where
         need = ["norm_mean", "norm_std", "fc_w", "fc_b", "feature_scale", "feature_shift", "policy_json"]
         missing = [k for k in need if k not in arrays]
@@ -57,8 +65,8 @@ class LstmRuntime:
                 arrays = {k: z[k] for k in z.files}
         except FileNotFoundError:
             raise LstmFileError(f"{path}: no such file") from None
-        except (OSError, ValueError) as exc:
-            raise LstmFileError(f"{path}: not a readable .npz ({exc})") from None
+        except Exception as exc:        # empty, truncated or foreign files fail in many ways
+            raise LstmFileError(f"{path}: not a readable .npz ({type(exc).__name__}: {exc})") from None
         return cls(arrays, path)
 
     def _check_shapes(self) -> None:

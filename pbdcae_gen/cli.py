@@ -11,16 +11,23 @@ import time
 from pathlib import Path
 
 from .common.errors import PbdcaeError
+from .common.outputs import check_output
+from .common.options import FRACTION, NONNEGATIVE, POSITIVE, SEED, THREADS, count, number
 
 
 def _plan(bundle, args):
     """(plan with its FIFO depths sized by the cycle model, hls.dataflow.Throughput)."""
     from .hls import dataflow
     from .hls.plan import make_plan, parse_fold_overrides
-    if args.clock_mhz <= 0 or args.target_fps <= 0:
-        raise PbdcaeError("--clock-mhz and --target-fps must be positive")
     plan = make_plan(bundle, parse_fold_overrides(args.fold), args.clock_mhz, args.target_fps)
     return plan, dataflow.sized(plan, dataflow.parse_depth_overrides(args.fifo_depth, plan))
+
+
+def _refuse_existing(paths, force: bool) -> None:
+    """A writer that would replace one of `paths` needs --force."""
+    for p in paths:
+        if os.path.exists(p) and not force:
+            raise PbdcaeError(f"{p}: already exists (use --force to replace it)")
 
 
 def cmd_init(args) -> None:
@@ -56,14 +63,14 @@ def cmd_export(args) -> None:
     from .hls.vectors import test_frames
     from .runtime.policy import host_files
     extra, encoder = None, args.model
+    check_output(args.output, [args.model])
     if identify(args.model) == LSTM_RUN:          # the encoder it was trained on, plus the host/ files
         run = open_lstm_run(args.model)
         extra, encoder = host_files(run.host_arrays()), run.encoder_path
+        check_output(args.output, [encoder])
     bundle, source = open_encoder(encoder)
     plan, tp = _plan(bundle, args)
     h, w, _ = bundle.input_shape
-    if args.vectors < 1:
-        raise PbdcaeError("--vectors must be at least 1")
     frames = test_frames(args.vectors, h, w, args.seed)
     t0 = time.time()
     out = write_project(plan, args.output, source, force=args.force, frames=frames, extra=extra)
@@ -128,8 +135,6 @@ def cmd_csim(args) -> None:
     from .hls.vectors import test_frames
     project = Path(args.project)
     h, w, _ = open_project(project)["input_shape"]
-    if args.frames < 1:
-        raise PbdcaeError("--frames must be at least 1")
     b = csim.build(project)
     print(f"C-sim build: {'cached' if b.cached else f'{b.seconds:.1f} s'} ({b.module_path.name})")
     rc, out = csim.run_testbench(project)
@@ -170,8 +175,6 @@ def _size_of(args) -> tuple[int, int]:
 
 def cmd_data_synth(args) -> None:
     from .data.synthesize import synthesize
-    if args.episodes < 1 or args.length < 20:
-        raise PbdcaeError("--episodes must be >= 1 and --length >= 20")
     h, w = _size_of(args)
     r = synthesize(args.output, args.episodes, args.seed, h, w, args.length, progress=not args.quiet,
                    force=args.force)
@@ -181,6 +184,7 @@ def cmd_data_synth(args) -> None:
 
 def cmd_data_import(args) -> None:
     from .data import importers
+    check_output(args.output, args.sources)
     h, w = _size_of(args)
     if args.kind == "frames":
         r = importers.import_frames(args.sources, args.output, h, w, val_every=args.val_every,
@@ -195,12 +199,15 @@ def cmd_data_import(args) -> None:
 
 def cmd_data_show(args) -> None:
     from .data.show import show_episode
+    check_output(args.output, [args.data])
+    _refuse_existing([args.output], args.force)
     out = show_episode(args.data, args.episode, args.output, frames=args.frames)
     print(f"wrote {out}")
 
 
 def cmd_train_dcae(args) -> None:
     from .vision.train import TrainSettings, train
+    check_output(args.output, [args.data, args.init_from])
     s = TrainSettings(data=args.data, output=args.output, variant=args.variant, preset=args.preset,
                       epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       lr_schedule=args.lr_schedule, lr_min=args.lr_min, seed=args.seed,
@@ -216,11 +223,14 @@ def cmd_train_dcae(args) -> None:
 
 def cmd_eval_dcae(args) -> None:
     from .vision.evaluate import evaluate
+    check_output(args.output, [*args.runs, args.data])
+    _refuse_existing([os.path.join(args.output, f) for f in ("psnr.json", "reconstructions.png")], args.force)
     evaluate(args.runs, args.data, args.output, max_frames=args.max_frames, figure_frames=args.figure_frames)
 
 
 def cmd_train_lstm(args) -> None:
     from .motion.train import LstmSettings, train_lstm
+    check_output(args.output, [args.encoder, args.data])
     s = LstmSettings(encoder=args.encoder, data=args.data, output=args.output, epochs=args.epochs,
                      batch_size=args.batch_size, lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
                      alpha=args.alpha, beta=args.beta, gamma=args.gamma, seed=args.seed, clip=args.clip,
@@ -233,6 +243,8 @@ def cmd_train_lstm(args) -> None:
 
 def cmd_eval_lstm(args) -> None:
     from .motion.evaluate import evaluate_lstm
+    check_output(args.output, [*args.runs, args.data])
+    _refuse_existing([os.path.join(args.output, f) for f in ("lstm.json", "joints.png")], args.force)
     evaluate_lstm(args.runs, args.data, args.output, episode=args.episode, progress=not args.quiet)
 
 
@@ -241,8 +253,6 @@ def _policy(args):
     if args.threads:
         import torch
         torch.set_num_threads(args.threads)      # e.g. 1 per process when several run side by side
-    if args.max_joint_step < 0:
-        raise PbdcaeError(f"--max-joint-step {args.max_joint_step}: expected >= 0 (degrees per step, 0 = off)")
     from .artefacts import HLS_PROJECT, POLICY_FOLDER, identify
     if identify(args.policy) in (HLS_PROJECT, POLICY_FOLDER):
         pol = Policy.from_project(args.policy, backend=args.backend, color=args.color)
@@ -263,6 +273,9 @@ def cmd_run(args) -> None:
 
 def cmd_rollout(args) -> None:
     from .runtime.rollout import rollout
+    if args.output:
+        check_output(args.output, [args.policy])
+        _refuse_existing([os.path.join(args.output, "rollouts.json")], args.force)
     pol = _policy(args)
     s = rollout(pol, args.episodes, args.seed, args.steps, pol.height, pol.width, args.output,
                 progress=not args.quiet)
@@ -275,25 +288,34 @@ def _fold_options(p: argparse.ArgumentParser) -> None:
     from .hls.plan import DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS
     p.add_argument("--fold", action="append", default=[], metavar="LAYER=PExSIMD",
                    help="folding of one layer, e.g. conv2=4x32 (repeatable); others are chosen automatically")
-    p.add_argument("--clock-mhz", type=float, default=DEFAULT_CLOCK_MHZ, help="clock for estimates and csynth (MHz)")
-    p.add_argument("--target-fps", type=float, default=DEFAULT_TARGET_FPS,
+    p.add_argument("--clock-mhz", type=number(0.0, 1000.0, above=True), default=DEFAULT_CLOCK_MHZ, help="clock for estimates and csynth (MHz)")
+    p.add_argument("--target-fps", type=POSITIVE, default=DEFAULT_TARGET_FPS,
                    help="frame rate the automatic folding aims for (II=1 estimate)")
     p.add_argument("--fifo-depth", action="append", default=[], metavar="STREAM=WORDS",
                    help="depth of one stream, e.g. pool1_out=64 (repeatable); the others are sized by the cycle model")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line (the error contract), naming the subcommand."""
+
+    def error(self, message):
+        sub = self.prog.split(" ", 1)[1] + ": " if " " in self.prog else ""
+        self.exit(2, f"pbdcae-gen: error: {sub}{message} (see {self.prog} --help)\n")
+
+
 def parser() -> argparse.ArgumentParser:
     from .vision.config import PRESETS, VARIANTS
-    ap = argparse.ArgumentParser(prog="pbdcae-gen", description="PB-DCAE encoder -> Vitis HLS C++ generator")
+    ap = OneLineParser(prog="pbdcae-gen", description="PB-DCAE encoder -> Vitis HLS C++ generator")
+    ap.add_argument("--debug", action="store_true", help="show the traceback of an internal error (or PBDCAE_DEBUG=1)")
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("init", help="a random model (random weights and BN statistics) for tests and demos")
     p.add_argument("--preset", default="paper", choices=sorted(PRESETS))
     p.add_argument("--variant", default="pb", choices=VARIANTS)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--negative-gamma", type=float, default=0.1, help="fraction of channels with gamma < 0")
-    p.add_argument("--zero-gamma", type=float, default=0.02, help="fraction of channels with gamma = 0")
-    p.add_argument("--saturated", type=float, default=0.02, help="fraction of constant channels (huge |beta|)")
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--negative-gamma", type=FRACTION, default=0.1, help="fraction of channels with gamma < 0")
+    p.add_argument("--zero-gamma", type=FRACTION, default=0.02, help="fraction of channels with gamma = 0")
+    p.add_argument("--saturated", type=FRACTION, default=0.02, help="fraction of constant channels (huge |beta|)")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=cmd_init)
@@ -307,8 +329,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("model", help="checkpoint (.pt) or bundle (.pbb)")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
-    p.add_argument("--vectors", type=int, default=4, help="test vector frames for tb/vectors")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random test frames")
+    p.add_argument("--vectors", type=count(1, 1000), default=4, help="test vector frames for tb/vectors")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the random test frames")
     _fold_options(p)
     p.set_defaults(func=cmd_export)
 
@@ -316,11 +338,11 @@ def parser() -> argparse.ArgumentParser:
         dest="data_command", required=True)
     p = data.add_parser("synth", help="paper-shaped synthetic cloth-folding demonstrations")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--episodes", type=int, default=75)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=count(1, 100000), default=75)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--size", default="142x142", help="frame HEIGHTxWIDTH")
     p.add_argument("--preset", choices=sorted(PRESETS), help="frame size of this model preset (overrides --size)")
-    p.add_argument("--length", type=int, default=440, help="nominal steps per episode (10 Hz)")
+    p.add_argument("--length", type=count(20, 100000), default=440, help="nominal steps per episode (10 Hz)")
     p.add_argument("--force", action="store_true", help="replace an existing file")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_data_synth)
@@ -331,8 +353,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--size", default="142x142", help="model input HEIGHTxWIDTH (centre-crop, then resize)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="frame size of this model preset (overrides --size)")
-    p.add_argument("--val-every", type=int, default=3, help="every N-th episode (N-1, 2N-1, ...) is validation")
-    p.add_argument("--rate", type=float, default=0.0,
+    p.add_argument("--val-every", type=count(1, 10 ** 6), default=3, help="every N-th episode (N-1, 2N-1, ...) is validation")
+    p.add_argument("--rate", type=NONNEGATIVE, default=0.0,
                    help="resample to this rate in Hz (rosbag: default 10; frames: rate of the recording)")
     p.add_argument("--image-topic")
     p.add_argument("--joint-topic")
@@ -344,8 +366,9 @@ def parser() -> argparse.ArgumentParser:
     p = data.add_parser("show", help="contact sheet and joint plot of one episode (PNG)")
     p.add_argument("data")
     p.add_argument("--episode", default="0", help="index or name")
-    p.add_argument("--frames", type=int, default=16, help="frames in the contact sheet")
+    p.add_argument("--frames", type=count(1, 1000), default=16, help="frames in the contact sheet")
     p.add_argument("-o", "--output", required=True)
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.set_defaults(func=cmd_data_show)
 
     tr = sub.add_parser("train", help="training").add_subparsers(dest="train_command", required=True)
@@ -354,19 +377,19 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="run folder (model.pt, log.csv, tb/, run.json)")
     p.add_argument("--variant", default="pb", choices=VARIANTS)
     p.add_argument("--preset", default="paper", choices=sorted(PRESETS))
-    p.add_argument("--epochs", type=int, default=10, help="total epochs (also with --resume)")
-    p.add_argument("--batch-size", type=int, default=32, help="per process")
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--epochs", type=count(1, 1_000_000), default=10, help="total epochs (also with --resume)")
+    p.add_argument("--batch-size", type=count(2, 65536), default=32, help="per process")
+    p.add_argument("--lr", type=POSITIVE, default=1e-3)
     p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"),
                    help="cosine: decay per step from --lr to --lr-min over all epochs")
-    p.add_argument("--lr-min", type=float, default=0.0)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--frames-per-epoch", type=int, default=0, help="0: the whole training split")
-    p.add_argument("--val-frames", type=int, default=256, help="validation frames for the per-epoch PSNR")
-    p.add_argument("--checkpoint-every", type=int, default=0, help="also checkpoint every N steps")
+    p.add_argument("--lr-min", type=NONNEGATIVE, default=0.0)
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--frames-per-epoch", type=count(0, 10 ** 9), default=0, help="0: the whole training split")
+    p.add_argument("--val-frames", type=count(1, 10 ** 6), default=256, help="validation frames for the per-epoch PSNR")
+    p.add_argument("--checkpoint-every", type=count(0, 10 ** 9), default=0, help="also checkpoint every N steps")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda")
-    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
+    p.add_argument("--workers", type=count(0, 64), default=0, help="DataLoader worker processes")
+    p.add_argument("--threads", type=THREADS, default=0, help="torch CPU threads (0: default)")
     p.add_argument("--init-from", help="start from this checkpoint's weights (fine-tune; fresh optimizer)")
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder")
     p.add_argument("--force", action="store_true", help="restart, replacing an existing run")
@@ -378,32 +401,33 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("runs", nargs="+", help="run folders or checkpoints")
     p.add_argument("--data", required=True)
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--max-frames", type=int, default=0, help="evenly spaced validation frames (0: all)")
-    p.add_argument("--figure-frames", type=int, default=4)
+    p.add_argument("--max-frames", type=count(0, 10 ** 9), default=0, help="evenly spaced validation frames (0: all)")
+    p.add_argument("--figure-frames", type=count(1, 64), default=4)
+    p.add_argument("--force", action="store_true", help="replace an earlier evaluation in the output folder")
     p.set_defaults(func=cmd_eval_dcae)
 
     p = tr.add_parser("lstm", help="train the LSTM motion generator on an encoder's features")
     p.add_argument("--encoder", required=True, help="DCAE run folder or checkpoint")
     p.add_argument("--data", required=True)
     p.add_argument("-o", "--output", required=True, help="run folder (lstm.pt, log.csv, tb/, run.json)")
-    p.add_argument("--epochs", type=int, default=300, help="total epochs (also with --resume)")
-    p.add_argument("--batch-size", type=int, default=16, help="episodes per batch")
-    p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--alpha", type=float, default=0.1, help="weight of the multi-step loss Lm")
-    p.add_argument("--beta", type=float, default=1.0, help="weight of the single-step loss Ls")
-    p.add_argument("--gamma", type=float, default=0.1, help="weight of the internal-state loss Lh")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--clip", type=float, default=1.0, help="gradient norm clip")
+    p.add_argument("--epochs", type=count(1, 1_000_000), default=300, help="total epochs (also with --resume)")
+    p.add_argument("--batch-size", type=count(1, 65536), default=16, help="episodes per batch")
+    p.add_argument("--lr", type=POSITIVE, default=1e-3)
+    p.add_argument("--alpha", type=NONNEGATIVE, default=0.1, help="weight of the multi-step loss Lm")
+    p.add_argument("--beta", type=NONNEGATIVE, default=1.0, help="weight of the single-step loss Ls")
+    p.add_argument("--gamma", type=NONNEGATIVE, default=0.1, help="weight of the internal-state loss Lh")
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--clip", type=POSITIVE, default=1.0, help="gradient norm clip")
     p.add_argument("--lr-schedule", choices=("constant", "cosine"), default="constant",
                    help="cosine: from --lr down to --lr-min over all epochs")
-    p.add_argument("--lr-min", type=float, default=0.0)
+    p.add_argument("--lr-min", type=NONNEGATIVE, default=0.0)
     p.add_argument("--init", choices=("chrono", "torch"), default="chrono",
                    help="LSTM gate biases: chrono (memory time scales up to the episode length) or torch's default")
     p.add_argument("--joint-norm", choices=("pooled", "per-joint"), default="pooled",
                    help="one std for all 12 joints (loss in degrees) or one per joint")
-    p.add_argument("--val-every", type=int, default=10, help="multi-step validation every N epochs")
+    p.add_argument("--val-every", type=count(1, 1_000_000), default=10, help="multi-step validation every N epochs")
     p.add_argument("--device", default="auto")
-    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--threads", type=THREADS, default=0)
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true")
     p.add_argument("--quiet", action="store_true")
@@ -413,7 +437,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("runs", nargs="+")
     p.add_argument("--data", required=True)
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--episode", type=int, default=0, help="validation episode shown in joints.png")
+    p.add_argument("--episode", type=count(0, 10 ** 6), default=0, help="validation episode shown in joints.png")
+    p.add_argument("--force", action="store_true", help="replace an earlier evaluation in the output folder")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_eval_lstm)
 
@@ -424,33 +449,34 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--backend", default="golden", choices=["torch", "golden", "cpu", "csim", "board"],
                        help="encoder: torch (float reference), golden (numpy), cpu (bit-packed C++), csim, board")
         p.add_argument("--color", default="rgb", choices=["rgb", "bgr"], help="channel order of the frames")
-        p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-        p.add_argument("--max-joint-step", type=float, default=0.0,
+        p.add_argument("--threads", type=THREADS, default=0, help="torch threads (0: torch's default)")
+        p.add_argument("--max-joint-step", type=NONNEGATIVE, default=0.0,
                        help="limit each command to this many degrees from the joint reading (0: off)")
         if name == "run":
             p.add_argument("--data", required=True)
             p.add_argument("--episode", default="0")
             p.set_defaults(func=cmd_run)
         else:
-            p.add_argument("--episodes", type=int, default=20)
-            p.add_argument("--steps", type=int, default=480)
-            p.add_argument("--seed", type=int, default=0)
+            p.add_argument("--episodes", type=count(1, 100000), default=20)
+            p.add_argument("--steps", type=count(2, 1000000), default=480)
+            p.add_argument("--seed", type=SEED, default=0)
             p.add_argument("-o", "--output")
+            p.add_argument("--force", action="store_true", help="replace an earlier rollouts.json in the output folder")
             p.add_argument("--quiet", action="store_true")
             p.set_defaults(func=cmd_rollout)
 
     bench = sub.add_parser("bench", help="speed measurements").add_subparsers(dest="bench_command", required=True)
     p = bench.add_parser("cpu", help="the bit-packed CPU encoder: ms per frame and per layer, beside torch and golden")
     p.add_argument("model", help="DCAE run, checkpoint, bundle or exported project")
-    p.add_argument("--frames", type=int, default=50, help="timed frames per encoder")
-    p.add_argument("--threads", type=int, default=1, help="CPU encoder (and torch) threads")
+    p.add_argument("--frames", type=count(1, 10 ** 6), default=50, help="timed frames per encoder")
+    p.add_argument("--threads", type=count(1, 1024), default=1, help="CPU encoder (and torch) threads")
     p.add_argument("--isa", default="auto", choices=["auto", "avx512", "portable"])
     p.add_argument("--no-torch", action="store_true", help="skip the torch reference (no checkpoint needed)")
     p.set_defaults(func=cmd_bench_cpu)
 
     p = sub.add_parser("dataflow", help="run the cycle model of an exported project: stalls, FIFO high-water, period")
     p.add_argument("project")
-    p.add_argument("--frames", type=int, default=3, help="frames in a row (the period is averaged over 2..N)")
+    p.add_argument("--frames", type=count(2, 100), default=3, help="frames in a row (the period is averaged over 2..N)")
     p.add_argument("--fifo-depth", action="append", default=[], metavar="STREAM=WORDS",
                    help="try another depth for one stream (repeatable); the project keeps its own")
     p.add_argument("--no-overlap", action="store_true", help="model ap_ctrl_hs: each frame waits for the region")
@@ -463,13 +489,19 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("csim", help="build the project with g++ and check it against the golden model")
     p.add_argument("project")
-    p.add_argument("--frames", type=int, default=8)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--frames", type=count(1, 10000), default=8)
+    p.add_argument("--seed", type=SEED, default=1)
     p.set_defaults(func=cmd_csim)
     return ap
 
 
+def _one_line(text: str) -> str:
+    return "; ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The error boundary: user and environment errors end as one line on stderr, exit 2;
+    anything else as one line naming an internal error, exit 3 (--debug: the traceback)."""
     args = parser().parse_args(argv)
     from golden.bundle import BundleError
     from golden.encoder import FrameError
@@ -477,11 +509,25 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.func(args)
     except (PbdcaeError, BundleError, FrameError, LstmFileError) as exc:
-        print(f"pbdcae-gen: error: {exc}", file=sys.stderr)
+        print(f"pbdcae-gen: error: {_one_line(exc) or type(exc).__name__}", file=sys.stderr)
+        return 2
+    except OSError as exc:                      # permissions, missing folders, a full disk, ...
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"pbdcae-gen: error: {where}{exc.strerror or _one_line(exc) or type(exc).__name__}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("pbdcae-gen: error: out of memory", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pbdcae-gen: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:                    # a bug: say so in one line, trace on request
+        if args.debug or os.environ.get("PBDCAE_DEBUG"):
+            import traceback
+            traceback.print_exc()
+        print(f"pbdcae-gen: internal error: {type(exc).__name__}: {_one_line(exc)[:300]} "
+              f"(run with --debug for the traceback; please report it)", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -92,7 +92,7 @@ def test_exported_top_carries_the_sized_depths_and_ap_ctrl_chain(tmp_path):
     for args, needle in ((("dataflow", "m.pt"), "not a generated HLS project"),
                          (("dataflow", "hls", "--fifo-depth", "nope=4"), "no stream 'nope'"),
                          (("dataflow", "hls", "--fifo-depth", "pool1_out=0"), "at least 1"),
-                         (("dataflow", "hls", "--frames", "1"), "--frames 1"),
+                         (("dataflow", "hls", "--frames", "1"), "argument --frames"),
                          (("export", "m.pt", "-o", "x", "--fifo-depth", "pool1_out"), "expected STREAM=WORDS")):
         rc, out, err = run(*args, cwd=tmp_path)
         assert_clean_error(rc, err, needle)

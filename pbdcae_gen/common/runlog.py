@@ -15,7 +15,13 @@ def check_resume_settings(run_dir: str, settings: dict, must_match: tuple) -> No
     path = os.path.join(run_dir, "run.json")
     if not os.path.isfile(path):
         raise PbdcaeError(f"{path}: missing, cannot resume (not a training run folder?)")
-    old = json.load(open(path))
+    try:
+        with open(path) as f:
+            old = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PbdcaeError(f"{path}: not readable JSON ({exc}); cannot resume") from None
+    if not isinstance(old, dict):
+        raise PbdcaeError(f"{path}: not a JSON object; cannot resume")
     for key in must_match:
         if old.get(key) != settings.get(key):
             raise PbdcaeError(f"{path}: '{key}' was {old.get(key)!r}, this run asks for {settings.get(key)!r}; "

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from .errors import PbdcaeError
@@ -74,3 +76,16 @@ def write_run_settings(s, settings: dict) -> None:
     """run.json of a new run: the settings a later --resume must agree with."""
     os.makedirs(s.output, exist_ok=True)
     write_json_atomic(os.path.join(s.output, "run.json"), settings)
+
+
+@contextmanager
+def cleanup_failed_start(s, checkpoint: str):
+    """A new run that fails before its first checkpoint leaves no run folder behind
+    (a failure later keeps the folder: its last checkpoint resumes)."""
+    existed = os.path.exists(s.output)
+    try:
+        yield
+    except BaseException:
+        if not s.resume and not existed and not os.path.exists(checkpoint):
+            shutil.rmtree(s.output, ignore_errors=True)
+        raise

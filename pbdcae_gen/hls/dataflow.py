@@ -20,6 +20,7 @@ RESTART_CYCLES = 2        # ap_ctrl_chain: a stage's loop restarts this long aft
 FRAMES = 3                # frames simulated: the period is averaged over frames 2..3
 SRL_MAX_DEPTH = 32        # deeper FIFOs go to BRAM (one SRL32 per bit up to 32 words)
 TOLERANCE = 1e-3          # sizing stops within 0.1 % of the unbounded period
+MAX_DEPTH = 1 << 20       # words: a FIFO of a whole paper frame's window words fits below it
 
 
 @dataclass
@@ -187,8 +188,8 @@ def parse_depth_overrides(specs: list[str], plan: HardwarePlan) -> dict[str, int
         if name not in names:
             raise PbdcaeError(f"--fifo-depth {spec!r}: no stream {m.group(1)!r} (streams: {', '.join(names)})")
         depth = int(m.group(2))
-        if depth < 1:
-            raise PbdcaeError(f"--fifo-depth {spec!r}: a depth must be at least 1 word")
+        if not 1 <= depth <= MAX_DEPTH:
+            raise PbdcaeError(f"--fifo-depth {spec!r}: a depth must be at least 1 word and at most {MAX_DEPTH:,}")
         out[name] = depth
     return out
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -14,6 +13,7 @@ import numpy as np
 from golden.bundle import POOL, write_bundle
 
 from .. import __version__
+from ..common.atomic import publish_dir, stale_temporaries
 from ..common.errors import PbdcaeError
 from .plan import HardwarePlan
 from .dataflow import stream_names
@@ -117,6 +117,8 @@ def write_project(plan: HardwarePlan, out_dir: str, source: str, force: bool = F
     if out.exists() and not out.is_dir():
         raise PbdcaeError(f"{out}: exists and is not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in stale_temporaries(str(out)):
+        print(f"note: {stale} is left from an earlier interrupted export; remove it when no export is running")
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
         render_sources(plan, tmp, source, boundary_specs(plan))
@@ -130,13 +132,11 @@ def write_project(plan: HardwarePlan, out_dir: str, source: str, force: bool = F
             target = tmp / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-            os.replace(out, old / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        try:
+            publish_dir(str(tmp), str(out), replace=force)
+        except FileExistsError:
+            raise PbdcaeError(f"{out}: already exists (another export created it meanwhile; "
+                              f"use --force to replace it)") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -49,10 +49,13 @@ def load_lstm(path: str):
         model = MotionLSTM(dim, int(d["hidden"]), int(d["layers"]))
     except (KeyError, TypeError, ValueError) as exc:
         raise PbdcaeError(f"{path}: field 'dims' incomplete ({exc})") from None
+    for key, val in payload["state_dict"].items():
+        if isinstance(val, torch.Tensor) and val.is_floating_point() and not torch.isfinite(val).all():
+            raise PbdcaeError(f"{path}: '{key}' has NaN/inf values")
     try:
         model.load_state_dict(payload["state_dict"])
-    except RuntimeError as exc:
-        raise PbdcaeError(f"{path}: state_dict does not fit dims {d}: {str(exc).splitlines()[0][:160]}") from None
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        raise PbdcaeError(f"{path}: state_dict does not fit dims {d}: {(str(exc).splitlines() or ['?'])[0][:160]}") from None
     mean = payload["normalizer"].get("mean")
     std = payload["normalizer"].get("std")
     if not isinstance(mean, torch.Tensor) or not isinstance(std, torch.Tensor) or mean.shape != (dim,) \

@@ -32,7 +32,7 @@ from .losses import paper_losses
 from .model import MotionLSTM, Normalizer, chrono_init_
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
 from ..common.runlog import EpochLog
-from ..common.training import RunSettings, check_common_settings, check_run_start, scheduled_lr, write_run_settings
+from ..common.training import RunSettings, check_common_settings, cleanup_failed_start, check_run_start, scheduled_lr, write_run_settings
 
 LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "val_joint_rmse_deg",
               "lr", "epoch_s", "wall_s"]
@@ -119,6 +119,11 @@ def multi_step_joint_rmse(model: MotionLSTM, norm: Normalizer, seqs: list[np.nda
 
 
 def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
+    with cleanup_failed_start(s, os.path.join(s.output, "lstm.pt")):
+        return _train_lstm(s, stop_after_steps)
+
+
+def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     check_common_settings(s)
     if s.val_every < 1 or not s.clip > 0:
         raise PbdcaeError(f"--val-every must be >= 1 (got {s.val_every}) and --clip > 0 (got {s.clip})")

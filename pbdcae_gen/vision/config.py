@@ -13,6 +13,8 @@ from ..common.errors import PbdcaeError
 
 VARIANTS = ("pb", "fp", "fb")   # partially binarized, full precision, fully binarized
 MAX_WORD_BITS = 4096            # widest ap_uint word the HLS code uses (AP_INT_MAX_W)
+MAX_SIDE = 4096                 # frame height/width a config may ask for
+MAX_ENCODER_WEIGHTS = 64_000_000   # checked before anything is allocated: the paper's encoder has 13.2 M
 
 
 def pooled(n: int) -> int:
@@ -60,7 +62,16 @@ class ModelConfig:
         dims = [self.flat_size(), *self.fc_widths, self.feature_size]
         return list(zip(dims[:-1], dims[1:]))
 
+    def encoder_weights(self) -> int:
+        return sum(9 * cin * cout for _, _, cin, cout in self.conv_shapes()) + sum(a * b for a, b in self.fc_shapes())
+
     def validate(self) -> None:
+        for name in ("height", "width", "feature_size"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise PbdcaeError(f"config.{name}: {v!r}, expected an integer")
+        if not 3 <= self.height <= MAX_SIDE or not 3 <= self.width <= MAX_SIDE:
+            raise PbdcaeError(f"config: frame {self.height}x{self.width}, expected 3..{MAX_SIDE} pixels a side")
         if self.variant not in VARIANTS:
             raise PbdcaeError(f"config.variant: {self.variant!r}, expected one of {', '.join(VARIANTS)}")
         if not self.conv_channels:
@@ -78,6 +89,9 @@ class ModelConfig:
         for i, c in enumerate((*self.fc_widths, self.feature_size)):
             if c > MAX_WORD_BITS:
                 raise PbdcaeError(f"config.fc_widths[{i}]: {c} exceeds {MAX_WORD_BITS} (widest stream word)")
+        if self.encoder_weights() > MAX_ENCODER_WEIGHTS:
+            raise PbdcaeError(f"config: {self.encoder_weights():,} encoder weights, more than the {MAX_ENCODER_WEIGHTS:,} "
+                              f"this tool allocates (the paper's encoder has 13.2 M)")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -87,15 +101,24 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "config") -> "ModelConfig":
+        if not isinstance(d, dict):
+            raise PbdcaeError(f"{where}: expected an object, found {type(d).__name__}")
         need = ("height", "width", "conv_channels", "fc_widths", "feature_size")
         missing = [k for k in need if k not in d]
         if missing:
             raise PbdcaeError(f"{where}: missing field(s) {', '.join(missing)}")
-        try:
-            return cls(int(d["height"]), int(d["width"]), tuple(d["conv_channels"]),
-                       tuple(d["fc_widths"]), int(d["feature_size"]), str(d.get("variant", "pb")))
-        except (TypeError, ValueError) as exc:
-            raise PbdcaeError(f"{where}: {exc}") from None
+        for k in ("height", "width", "feature_size"):
+            if isinstance(d[k], bool) or not isinstance(d[k], int):
+                raise PbdcaeError(f"{where}: field '{k}' is {d[k]!r}, expected an integer")
+        for k in ("conv_channels", "fc_widths"):
+            v = d[k]
+            if not isinstance(v, (list, tuple)) or any(isinstance(c, bool) or not isinstance(c, int) for c in v):
+                raise PbdcaeError(f"{where}: field '{k}' is {v!r}, expected a list of integers")
+        variant = d.get("variant", "pb")
+        if not isinstance(variant, str):
+            raise PbdcaeError(f"{where}: field 'variant' is {variant!r}, expected a string")
+        return cls(d["height"], d["width"], tuple(d["conv_channels"]), tuple(d["fc_widths"]), d["feature_size"],
+                   variant)
 
     def with_variant(self, variant: str) -> "ModelConfig":
         return ModelConfig(self.height, self.width, self.conv_channels, self.fc_widths,

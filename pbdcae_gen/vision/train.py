@@ -31,7 +31,7 @@ from ..data.loader import FrameDataset, stack_frames
 from .metrics import psnr_db, reconstruct
 from .model import PBDCAE
 from ..common.runlog import EpochLog
-from ..common.training import RunSettings, check_common_settings, check_run_start, scheduled_lr, write_run_settings
+from ..common.training import RunSettings, check_common_settings, cleanup_failed_start, check_run_start, scheduled_lr, write_run_settings
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
@@ -76,7 +76,8 @@ def train(s: TrainSettings, stop_after_steps: int = 0) -> dict:
     it to stand for a kill)."""
     d = setup(s.device)
     try:
-        return _train(s, d, stop_after_steps)
+        with cleanup_failed_start(s, os.path.join(s.output, "model.pt")):
+            return _train(s, d, stop_after_steps)
     finally:
         teardown(d)
 

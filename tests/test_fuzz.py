@@ -1,0 +1,329 @@
+"""The error contract under fire: every subcommand with corrupted files and hostile option values.
+(PBDCAE_FUZZ_EXAMPLES=1500 runs the hypothesis part longer than the default 80 examples.)
+
+For each invocation: exit 0, or exit 2 with exactly one stderr line 'pbdcae-gen: error: ...'
+(never a traceback, never 'internal error'); the inputs byte-identical afterwards; an output
+that did not exist before is still absent after a failure; no temporaries left beside it."""
+import errno
+import hashlib
+import json
+import os
+import shutil
+import threading
+import zipfile
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pbdcae_gen.cli import main
+from pbdcae_gen.data.synthesize import synthesize
+from pbdcae_gen.vision.checkpoint import save_checkpoint
+from pbdcae_gen.vision.export import model_to_bundle
+
+from conftest import get_model
+
+BAD_NUMBERS = ["nan", "inf", "-inf", "-1", "0", "1e309", "", "abc", "99999999999999999999", "1.5", "-0"]
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    root = tmp_path_factory.mktemp("fuzz")
+    model = get_model("tiny")
+    save_checkpoint(model, str(root / "m.pt"))
+    from golden import write_bundle
+    write_bundle(model_to_bundle(model), str(root / "m.pbb"))
+    synthesize(str(root / "demos.h5"), 3, seed=1, height=23, width=21, length=30, progress=False)
+    assert main(["train", "dcae", "--data", str(root / "demos.h5"), "-o", str(root / "run"), "--preset", "tiny",
+                 "--epochs", "1", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet"]) == 0
+    assert main(["train", "lstm", "--encoder", str(root / "run"), "--data", str(root / "demos.h5"),
+                 "-o", str(root / "lstm"), "--epochs", "2", "--batch-size", "2", "--device", "cpu", "--quiet"]) == 0
+    assert main(["export", str(root / "lstm"), "-o", str(root / "policy"), "--vectors", "1"]) == 0
+    return root
+
+
+def snapshot(root):
+    """Digest of every file below root (names and bytes)."""
+    out = {}
+    for dp, _, files in os.walk(root):
+        for f in files:
+            p = os.path.join(dp, f)
+            with open(p, "rb") as fh:
+                out[os.path.relpath(p, root)] = hashlib.sha256(fh.read()).hexdigest()
+    return out
+
+
+def check_contract(argv, capsys, inputs_root, output=None):
+    before = snapshot(inputs_root)
+    existed = output is not None and os.path.exists(output)
+    capsys.readouterr()
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as exc:               # argparse
+        rc = exc.code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "internal error" not in err, (argv, err)
+    if rc != 0:
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert rc == 2 and len(lines) == 1 and lines[0].startswith("pbdcae-gen: error: "), (argv, rc, err)
+        if output is not None and not existed:
+            assert not os.path.exists(output), (argv, "a failed command left its output")
+    if output is not None:
+        parent = os.path.dirname(os.path.abspath(output))
+        if os.path.isdir(parent):
+            left = [n for n in os.listdir(parent) if n.startswith(".") and ".tmp-" in n]
+            assert not left, (argv, left)
+    after = snapshot(inputs_root)
+    changed = {k for k in before if before[k] != after.get(k)}
+    assert not changed, (argv, "inputs changed", changed)
+    return rc, err
+
+
+# ------------------------------------------------------------------ hostile option values
+OPTION_CASES = [
+    ("export", "{root}/m.pt", "-o", "{out}", "--clock-mhz", "{v}"),
+    ("export", "{root}/m.pt", "-o", "{out}", "--target-fps", "{v}"),
+    ("export", "{root}/m.pt", "-o", "{out}", "--vectors", "{v}"),
+    ("export", "{root}/m.pt", "-o", "{out}", "--seed", "{v}"),
+    ("export", "{root}/m.pt", "-o", "{out}", "--fifo-depth", "pool1_out={v}"),
+    ("export", "{root}/m.pt", "-o", "{out}", "--fold", "conv2={v}x5"),
+    ("report", "{root}/m.pbb", "--clock-mhz", "{v}"),
+    ("init", "--preset", "tiny", "-o", "{out}", "--negative-gamma", "{v}"),
+    ("init", "--preset", "tiny", "-o", "{out}", "--seed", "{v}"),
+    ("data", "synth", "-o", "{out}", "--episodes", "{v}", "--size", "23x21", "--length", "20", "--quiet"),
+    ("data", "synth", "-o", "{out}", "--episodes", "1", "--size", "{v}", "--quiet"),
+    ("data", "show", "{root}/demos.h5", "-o", "{out}", "--frames", "{v}"),
+    ("data", "show", "{root}/demos.h5", "-o", "{out}", "--episode", "{v}"),
+    ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{out}", "--preset", "tiny", "--epochs", "1", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet", "--epochs", "{v}"),
+    ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{out}", "--preset", "tiny", "--epochs", "1", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet", "--lr", "{v}"),
+    ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{out}", "--preset", "tiny", "--epochs", "1", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet", "--workers", "{v}"),
+    ("train", "lstm", "--encoder", "{root}/run", "--data", "{root}/demos.h5", "-o", "{out}", "--epochs", "1", "--batch-size", "2", "--device", "cpu", "--quiet", "--clip", "{v}"),
+    ("train", "lstm", "--encoder", "{root}/run", "--data", "{root}/demos.h5", "-o", "{out}", "--epochs", "1", "--batch-size", "2", "--device", "cpu", "--quiet", "--alpha", "{v}"),
+    ("train", "lstm", "--encoder", "{root}/run", "--data", "{root}/demos.h5", "-o", "{out}", "--epochs", "1", "--batch-size", "2", "--device", "cpu", "--quiet",
+     "--val-every", "{v}"),
+    ("eval", "dcae", "{root}/run", "--data", "{root}/demos.h5", "-o", "{out}", "--max-frames", "{v}"),
+    ("eval", "lstm", "{root}/lstm", "--data", "{root}/demos.h5", "-o", "{out}", "--episode", "{v}", "--quiet"),
+    ("hls-report", "{root}/policy", "--report", "{v}"),
+    ("run", "--policy", "{root}/lstm", "--data", "{root}/demos.h5", "--max-joint-step", "{v}"),
+    ("run", "--policy", "{root}/policy", "--data", "{root}/demos.h5", "--episode", "{v}"),
+    ("rollout", "--policy", "{root}/lstm", "--episodes", "{v}", "--steps", "3", "-o", "{out}", "--quiet"),
+    ("rollout", "--policy", "{root}/lstm", "--episodes", "1", "--steps", "{v}", "--quiet"),
+    ("dataflow", "{root}/policy", "--frames", "{v}"),
+    ("dataflow", "{root}/policy", "--fifo-depth", "{v}"),
+    ("csim", "{root}/policy", "--frames", "{v}"),
+    ("bench", "cpu", "{root}/m.pbb", "--threads", "{v}", "--no-torch"),
+]
+
+
+@pytest.mark.parametrize("case", OPTION_CASES, ids=lambda c: "-".join(x for x in c[:2] if "{" not in x))
+@pytest.mark.parametrize("value", BAD_NUMBERS)
+def test_hostile_option_values(world, tmp_path_factory, capsys, case, value):
+    out = tmp_path_factory.mktemp("out") / "result"
+    argv = [a.format(root=world, out=out, v=value) for a in case]
+    check_contract(argv, capsys, world, out)
+
+
+# ------------------------------------------------------------------ corrupted files
+def corrupt(kind: str, src, dst):
+    data = open(src, "rb").read()
+    if kind == "zero":
+        return b""
+    if kind == "truncated":
+        return data[: max(1, len(data) // 3)]
+    if kind == "random":
+        return os.urandom(max(64, min(len(data), 4096)))
+    if kind == "text":
+        return b"this is not what you think it is\n"
+    if kind == "json-list":
+        return b"[1, 2, 3]"
+    if kind == "zip-other":
+        import io
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as zf:
+            zf.writestr("manifest.json", json.dumps({"format": "pbdcae-encoder-bundle", "version": 1,
+                                                      "input": {"height": 23, "width": 21, "channels": 3,
+                                                                "dtype": "uint8"}, "layers": "conv1"}))
+        return buf.getvalue()
+    raise ValueError(kind)
+
+
+FILE_CASES = [
+    # (file to corrupt, relative to world; command using it, with {f} for the corrupted copy)
+    ("m.pt", ("export", "{f}", "-o", "{out}")),
+    ("m.pt", ("report", "{f}")),
+    ("m.pt", ("bench", "cpu", "{f}", "--no-torch")),
+    ("m.pbb", ("export", "{f}", "-o", "{out}")),
+    ("m.pbb", ("report", "{f}")),
+    ("demos.h5", ("data", "show", "{f}", "-o", "{out}")),
+    ("demos.h5", ("train", "dcae", "--data", "{f}", "-o", "{out}", "--preset", "tiny", "--epochs", "1",
+                  "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet")),
+    ("demos.h5", ("eval", "dcae", "{root}/run", "--data", "{f}", "-o", "{out}")),
+    ("lstm/lstm.pt", ("export", "{fdir}", "-o", "{out}")),
+    ("lstm/lstm.pt", ("run", "--policy", "{fdir}", "--data", "{root}/demos.h5")),
+    ("policy/project.json", ("csim", "{fdir}")),
+    ("policy/project.json", ("dataflow", "{fdir}")),
+    ("policy/project.json", ("run", "--policy", "{fdir}", "--data", "{root}/demos.h5")),
+    ("policy/host/lstm.npz", ("run", "--policy", "{fdir}", "--data", "{root}/demos.h5")),
+    ("policy/bundle.pbb", ("run", "--policy", "{fdir}", "--data", "{root}/demos.h5", "--backend", "cpu")),
+    ("run/run.json", ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{fdir}", "--preset", "tiny",
+                      "--epochs", "2", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet",
+                      "--resume")),
+]
+KINDS = ["zero", "truncated", "random", "text", "json-list", "zip-other"]
+
+
+@pytest.mark.parametrize("case", FILE_CASES, ids=lambda c: c[0].replace("/", "-") + "-" + c[1][0])
+@pytest.mark.parametrize("kind", KINDS)
+def test_corrupted_files(world, tmp_path_factory, capsys, case, kind):
+    rel, cmd = case
+    scratch = tmp_path_factory.mktemp("bad")
+    top = rel.split("/")[0]
+    src = world / top
+    if src.is_dir():
+        shutil.copytree(src, scratch / top, ignore=shutil.ignore_patterns("csim_build"))
+    else:
+        shutil.copy(src, scratch / top)
+    target = scratch / rel
+    target.write_bytes(corrupt(kind, world / rel, target))
+    out = scratch / "result"
+    argv = [a.format(root=world, out=out, f=scratch / top, fdir=scratch / top) for a in cmd]
+    if cmd[-1] == "--resume":               # the corrupted run folder is the output itself
+        check_contract(argv, capsys, world)
+    else:
+        check_contract(argv, capsys, world, out)
+
+
+# ------------------------------------------------------------------ malformed fields (hypothesis)
+JSON_VALUES = st.one_of(st.none(), st.booleans(), st.integers(-2 ** 70, 2 ** 70), st.floats(allow_nan=True),
+                        st.text(max_size=8), st.lists(st.integers(-3, 3), max_size=3),
+                        st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+
+
+def _paths(obj, prefix=()):
+    """Every key path of a JSON document."""
+    yield prefix
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _paths(v, prefix + (i,))
+
+
+def _set(obj, path, value):
+    if not path:
+        return value
+    obj[path[0]] = _set(obj[path[0]], path[1:], value)
+    return obj
+
+
+@settings(max_examples=int(os.environ.get("PBDCAE_FUZZ_EXAMPLES", "80")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data(), target=st.sampled_from(["bundle", "project", "run"]))
+def test_malformed_fields(world, tmp_path_factory, capsys, data, target):
+    scratch = tmp_path_factory.mktemp("field")
+    if target == "bundle":
+        with zipfile.ZipFile(world / "m.pbb") as zf:
+            members = {n: zf.read(n) for n in zf.namelist()}
+        doc = json.loads(members["manifest.json"])
+    else:
+        src = world / ("policy" if target == "project" else "run")
+        shutil.copytree(src, scratch / src.name, ignore=shutil.ignore_patterns("csim_build"))
+        name = "project.json" if target == "project" else "run.json"
+        doc = json.loads((scratch / src.name / name).read_text())
+    path = data.draw(st.sampled_from(list(_paths(doc))[1:]))
+    doc = _set(doc, path, data.draw(JSON_VALUES))
+    text = json.dumps(doc)
+    if target == "bundle":
+        members["manifest.json"] = text.encode()
+        with zipfile.ZipFile(scratch / "m.pbb", "w") as zf:
+            for n, b in members.items():
+                zf.writestr(n, b)
+        argv = ["export", scratch / "m.pbb", "-o", scratch / "out", "--vectors", "1"]
+    elif target == "project":
+        (scratch / "policy" / "project.json").write_text(text)
+        argv = ["dataflow", scratch / "policy"]
+    else:
+        (scratch / "run" / "run.json").write_text(text)
+        argv = ["train", "dcae", "--data", world / "demos.h5", "-o", scratch / "run", "--preset", "tiny",
+                "--epochs", "2", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet", "--resume"]
+    check_contract(argv, capsys, world, scratch / "out" if target == "bundle" else None)
+
+
+# ------------------------------------------------------------------ outputs that are inputs
+@pytest.mark.parametrize("argv", [
+    ("data", "show", "{root}/demos.h5", "-o", "{root}/demos.h5", "--force"),
+    ("export", "{root}/run", "-o", "{root}/run", "--force"),
+    ("export", "{root}/run", "-o", "{root}", "--force"),
+    ("export", "{root}/m.pt", "-o", "{root}/m.pt", "--force"),
+    ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{root}/demos.h5", "--preset", "tiny", "--force",
+     "--epochs", "1", "--quiet"),
+    ("train", "lstm", "--encoder", "{root}/run", "--data", "{root}/demos.h5", "-o", "{root}/run", "--force",
+     "--epochs", "1", "--quiet"),
+    ("eval", "dcae", "{root}/run", "--data", "{root}/demos.h5", "-o", "{root}/run", "--force"),
+    ("rollout", "--policy", "{root}/lstm", "--episodes", "1", "--steps", "3", "-o", "{root}/lstm", "--force"),
+    ("data", "import", "frames", "{root}", "-o", "{root}/x.h5"),
+])
+def test_an_output_never_destroys_an_input(world, capsys, argv):
+    rc, err = check_contract([a.format(root=world) for a in argv], capsys, world)
+    assert rc == 2 and ("is the input" in err or "contains the input" in err or "lies inside the input" in err), err
+
+
+def test_existing_outputs_need_force(world, tmp_path, capsys):
+    (tmp_path / "sheet.png").write_bytes(b"mine")
+    rc, err = check_contract(["data", "show", world / "demos.h5", "-o", tmp_path / "sheet.png"], capsys, world)
+    assert rc == 2 and "--force" in err and (tmp_path / "sheet.png").read_bytes() == b"mine"
+    (tmp_path / "roll").mkdir()
+    (tmp_path / "roll" / "rollouts.json").write_text("{}")
+    rc, err = check_contract(["rollout", "--policy", world / "lstm", "--episodes", "1", "--steps", "3",
+                              "-o", tmp_path / "roll", "--quiet"], capsys, world)
+    assert rc == 2 and "--force" in err and (tmp_path / "roll" / "rollouts.json").read_text() == "{}"
+
+
+# ------------------------------------------------------------------ a failing disk, racing writers
+@pytest.mark.parametrize("where", ["os.replace", "tempfile.mkdtemp", "builtins.open"])
+def test_environment_errors_are_one_line_and_leave_nothing(world, tmp_path, capsys, monkeypatch, where):
+    import builtins
+    import tempfile
+    real = {"os.replace": os.replace, "tempfile.mkdtemp": tempfile.mkdtemp, "builtins.open": builtins.open}[where]
+    out = tmp_path / "hls"
+
+    def failing(*a, **k):
+        target = str(a[0]) if a else ""
+        if where == "builtins.open" and str(tmp_path) not in target:     # only the export's own writes
+            return real(*a, **k)
+        raise OSError(errno.ENOSPC, "No space left on device", target or None)
+    mod, name = where.split(".")
+    monkeypatch.setattr({"os": os, "tempfile": tempfile, "builtins": builtins}[mod], name, failing)
+    rc, err = check_contract(["export", world / "m.pt", "-o", out, "--vectors", "1"], capsys, world, out)
+    monkeypatch.undo()
+    assert rc == 2 and "No space left on device" in err
+
+
+def test_two_exports_race_for_one_output(world, tmp_path):
+    out = tmp_path / "hls"
+    codes = []
+
+    def export():
+        codes.append(main(["export", str(world / "m.pbb"), "-o", str(out), "--vectors", "1"]))
+    threads = [threading.Thread(target=export) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(codes) == [0, 2]
+    assert json.loads((out / "project.json").read_text())["format"] == "pbdcae-hls-project"
+    assert not [n for n in os.listdir(tmp_path) if n.startswith(".")]
+
+
+def test_same_inputs_give_byte_identical_bundles_and_projects(world, tmp_path):
+    for k in ("a", "b"):
+        assert main(["export", str(world / "m.pbb"), "-o", str(tmp_path / k), "--vectors", "1"]) == 0
+    a, b = snapshot(tmp_path / "a"), snapshot(tmp_path / "b")
+    assert a == b
+    assert oct(os.stat(tmp_path / "a").st_mode & 0o777) == oct(0o777 & ~_umask())
+
+
+def _umask():
+    u = os.umask(0)
+    os.umask(u)
+    return u
