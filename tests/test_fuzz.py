@@ -327,3 +327,17 @@ def _umask():
     u = os.umask(0)
     os.umask(u)
     return u
+
+
+def test_loss_weights_all_zero_and_stale_checkpoint_temporaries(world, tmp_path, capsys):
+    rc, err = check_contract(["train", "lstm", "--encoder", world / "run", "--data", world / "demos.h5",
+                              "-o", tmp_path / "l", "--alpha", "0", "--beta", "0", "--gamma", "0", "--quiet"],
+                             capsys, world, tmp_path / "l")
+    assert rc == 2 and "not all 0" in err
+    run = tmp_path / "run"
+    shutil.copytree(world / "run", run)
+    (run / ".ckpt-killed.pt").write_bytes(b"partial")
+    assert main(["train", "dcae", "--data", str(world / "demos.h5"), "-o", str(run), "--preset", "tiny",
+                 "--epochs", "2", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet",
+                 "--resume"]) == 0
+    assert not (run / ".ckpt-killed.pt").exists()

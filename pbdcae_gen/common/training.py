@@ -67,9 +67,22 @@ def check_run_start(s, checkpoint: str, settings: dict, must_match: tuple) -> No
     part already trained).  Otherwise an existing checkpoint needs --force."""
     if s.resume:
         check_resume_settings(s.output, settings, must_match + (("epochs",) if s.lr_schedule == "cosine" else ()))
+        remove_stale_checkpoint_temporaries(s.output)
         return
     if os.path.exists(checkpoint) and not s.force:
         raise PbdcaeError(f"{checkpoint}: already exists (use --resume to continue the run or --force to restart)")
+
+
+def remove_stale_checkpoint_temporaries(run_dir: str) -> list[str]:
+    """Partial `.ckpt-*.pt` files a killed save left in the run folder (only a training run
+    writes there, and one at a time), removed before this run saves its own."""
+    removed = []
+    if os.path.isdir(run_dir):
+        for name in os.listdir(run_dir):
+            if name.startswith(".ckpt-") and name.endswith(".pt"):
+                os.unlink(os.path.join(run_dir, name))
+                removed.append(name)
+    return removed
 
 
 def write_run_settings(s, settings: dict) -> None:

@@ -125,6 +125,9 @@ def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
 
 def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     check_common_settings(s)
+    if min(s.alpha, s.beta, s.gamma) < 0 or s.alpha + s.beta + s.gamma <= 0:
+        raise PbdcaeError(f"--alpha/--beta/--gamma {s.alpha}/{s.beta}/{s.gamma}: loss weights must be >= 0 "
+                          f"and not all 0")
     if s.val_every < 1 or not s.clip > 0:
         raise PbdcaeError(f"--val-every must be >= 1 (got {s.val_every}) and --clip > 0 (got {s.clip})")
     if s.threads:

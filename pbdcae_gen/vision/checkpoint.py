@@ -62,6 +62,8 @@ def load_checkpoint(path: str, with_payload: bool = False):
         val = state[key]
         if not isinstance(val, torch.Tensor):
             raise PbdcaeError(f"{path}: '{key}' is {type(val).__name__}, expected a tensor")
+        if val.dtype != ref.dtype:
+            raise PbdcaeError(f"{path}: '{key}' has dtype {val.dtype}, expected {ref.dtype}")
         if tuple(val.shape) != tuple(ref.shape):
             raise PbdcaeError(f"{path}: '{key}' has shape {tuple(val.shape)}, expected {tuple(ref.shape)} "
                               f"for the config (another architecture?)")
