@@ -201,7 +201,7 @@ def cmd_data_show(args) -> None:
     from .data.show import show_episode
     check_output(args.output, [args.data])
     _refuse_existing([args.output], args.force)
-    out = show_episode(args.data, args.episode, args.output, frames=args.frames)
+    out = show_episode(args.data, args.episode, args.output, frames=args.frames, force=args.force)
     print(f"wrote {out}")
 
 

@@ -38,10 +38,15 @@ CASES = [
     ("small", None),
     ("small", {"conv1": Fold(2, 1), "conv2": Fold(10, 3), "conv3": Fold(11, 70), "fc1": Fold(5, 11),
                "fc2": Fold(10, 65)}),
+    # SIMD spanning taps: 3 taps, the whole 3x3 window (pixel lanes too), PE up to MatrixH
+    ("tiny", {"conv1": Fold(5, 9), "conv2": Fold(7, 45), "fc1": Fold(37, 7)}),
+    ("tiny", {"conv1": Fold(1, 27), "conv2": Fold(1, 15), "fc1": Fold(37, 10), "fc2": Fold(9, 37)}),
+    ("small", {"conv1": Fold(6, 27), "conv2": Fold(70, 54), "conv3": Fold(3, 210), "fc2": Fold(2, 13)}),
 ]
 
 
-@pytest.mark.parametrize("cfg,folding", CASES, ids=["tiny-auto", "tiny-alt", "small-auto", "small-alt"])
+@pytest.mark.parametrize("cfg,folding", CASES, ids=["tiny-auto", "tiny-alt", "small-auto", "small-alt",
+                                                    "tiny-3taps", "tiny-window", "small-taps"])
 def test_small_configs_two_foldings(project_factory, cfg, folding):
     project, bundle = project_factory(cfg, folding=folding)
     assert_bit_exact(project, bundle, frames_for(cfg, 5))
@@ -63,6 +68,23 @@ def test_paper_preset(project_factory):
     rc, out = csim.run_testbench(project)
     assert rc == 0, out
     assert "2 passed, 0 failed" in out
+
+
+# the folding of the planner issue's 5,000 fps target: whole windows per word, FC1 regrouped 256 -> 448 lanes
+PAPER_MAX = {"conv1": Fold(32, 27), "conv2": Fold(8, 288), "conv3": Fold(4, 576), "conv4": Fold(2, 1152),
+             "fc1": Fold(1, 448)}
+
+
+@pytest.mark.slow
+def test_paper_preset_wide_folding(project_factory):
+    import time
+    project, bundle = project_factory("paper", folding=PAPER_MAX, vectors=1)
+    sim = csim.CSim(project)
+    frame = frames_for("paper", 1)[-1]
+    t0 = time.perf_counter()
+    sim.run_top(frame)
+    assert time.perf_counter() - t0 < 5.0          # wide words must not make the C-sim crawl (~0.5 s here)
+    assert_bit_exact(project, bundle, frames_for("paper", 1)[[0, 3]])
 
 
 def test_testbench_checks_vectors(project_factory, tmp_path):
@@ -162,12 +184,14 @@ def config_and_folding(draw):
     cfg = ModelConfig(h, w, tuple(chans), tuple(fcs), draw(st.integers(1, 12)))
     fold, prev = {}, 3
     for i, c in enumerate(chans, 1):
-        fold[f"conv{i}"] = Fold(draw(st.sampled_from(divisors(c))), draw(st.sampled_from(divisors(prev))))
+        simd = [s for s in sorted(set(divisors(prev)) | {3 * prev, 9 * prev}) if i > 1 or s <= 32]
+        fold[f"conv{i}"] = Fold(draw(st.sampled_from(divisors(c))), draw(st.sampled_from(simd)))
         prev = c
     widths = [*fcs, cfg.feature_size]
+    flat = cfg.flat_size()
     for j, nout in enumerate(widths, 1):
-        fold[f"fc{j}"] = Fold(draw(st.sampled_from(divisors(nout))), draw(st.sampled_from(divisors(prev))))
-        prev = nout
+        fold[f"fc{j}"] = Fold(draw(st.sampled_from(divisors(nout))), draw(st.sampled_from(divisors(flat))))
+        flat = nout
     return cfg, fold
 
 

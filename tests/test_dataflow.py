@@ -19,11 +19,13 @@ ODD = ModelConfig(13, 9, (4, 9), (), 5)
 CASES = [("tiny", None), ("tiny", {"conv1": Fold(5, 1), "conv2": Fold(7, 1), "fc1": Fold(37, 7), "fc2": Fold(3, 1)}),
          ("small", None), ("small", {"conv1": Fold(2, 1), "conv2": Fold(10, 3), "conv3": Fold(11, 70),
                                      "fc1": Fold(5, 11), "fc2": Fold(10, 65)}),
-         (ODD, None), (ODD, {"conv1": Fold(2, 3), "conv2": Fold(3, 2), "fc1": Fold(5, 9)})]
+         (ODD, None), (ODD, {"conv1": Fold(2, 3), "conv2": Fold(3, 2), "fc1": Fold(5, 9)}),
+         ("tiny", {"conv1": Fold(5, 27), "conv2": Fold(7, 15), "fc1": Fold(37, 10), "fc2": Fold(1, 37)})]
 
 
 @pytest.mark.csim
-@pytest.mark.parametrize("cfg,folding", CASES, ids=["tiny", "tiny-alt", "small", "small-alt", "odd", "odd-alt"])
+@pytest.mark.parametrize("cfg,folding", CASES, ids=["tiny", "tiny-alt", "small", "small-alt", "odd", "odd-alt",
+                                                    "tiny-taps"])
 def test_every_kernel_schedule_is_the_one_the_model_uses(project_factory, cfg, folding):
     from pbdcae_gen.hls import csim
     project, _ = project_factory(cfg, folding=folding, vectors=1)
@@ -37,7 +39,7 @@ def test_every_kernel_schedule_is_the_one_the_model_uses(project_factory, cfg, f
         assert np.array_equal(rec["reads"], want.reads), f"{stage.name}: reads"
         assert np.array_equal(rec["writes"], want.writes), f"{stage.name}: writes"
         kinds.add(stage.kind)
-    assert kinds == {"read_pixels", "window", "mvau", "pool", "split", "write_features"}
+    assert kinds == {"read_pixels", "window", "mvau", "pool", "resize", "write_features"}
 
 
 def test_paper_preset_depth2_stall_and_sized_fifos():

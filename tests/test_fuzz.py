@@ -341,3 +341,19 @@ def test_loss_weights_all_zero_and_stale_checkpoint_temporaries(world, tmp_path,
                  "--epochs", "2", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet",
                  "--resume"]) == 0
     assert not (run / ".ckpt-killed.pt").exists()
+
+
+def test_a_full_disk_during_data_synth(tmp_path, capsys):
+    """A real 2 MiB file system (tmpfs; needs root, as CI runs): one error line, no .part left."""
+    import subprocess
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)], capture_output=True).returncode:
+        pytest.skip("cannot mount a small tmpfs here (not root)")
+    try:
+        rc, err = check_contract(["data", "synth", "-o", disk / "d.h5", "--episodes", "20", "--size", "64x64",
+                                  "--length", "40", "--quiet"], capsys, tmp_path / "none", disk / "d.h5")
+        assert rc == 2 and "No space left on device" in err
+        assert os.listdir(disk) == []
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)

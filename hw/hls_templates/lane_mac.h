@@ -59,15 +59,19 @@ struct LaneMac<SIMD, 8, AccBits> {
     typedef ap_int<AccBits> acc_t;
     static acc_t dot(const ap_uint<SIMD>& w, const ap_uint<8 * SIMD>& x) {
 #pragma HLS INLINE
-        // at most 8 lanes (one 64-bit word): plain integers, which HLS narrows
-        // to the widths it needs and g++ runs natively
-        const uint64_t pixels = x.to_uint64();
-        const uint64_t signs = w.to_uint64();
+        // eight pixels (one 64-bit word) at a time: plain integers, which HLS narrows to
+        // the widths it needs and g++ runs natively; up to the whole 3x3x3 window (27 lanes)
         int sum = 0;
-        for (unsigned l = 0; l < SIMD; l++) {
+        for (unsigned g = 0; g < (SIMD + 7) / 8; g++) {
 #pragma HLS UNROLL
-            const int pixel = (int)((pixels >> (8 * l)) & 0xFF);
-            sum += ((signs >> l) & 1) ? pixel : -pixel;
+            const unsigned lanes = SIMD - 8 * g < 8 ? SIMD - 8 * g : 8;
+            const uint64_t pixels = ap_uint<64>(x >> (64 * g)).to_uint64();
+            const uint64_t signs = ap_uint<8>(w >> (8 * g)).to_uint64();
+            for (unsigned l = 0; l < lanes; l++) {
+#pragma HLS UNROLL
+                const int pixel = (int)((pixels >> (8 * l)) & 0xFF);
+                sum += ((signs >> l) & 1) ? pixel : -pixel;
+            }
         }
         return sum;
     }

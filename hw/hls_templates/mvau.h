@@ -29,7 +29,7 @@ void mvau(hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& in,
     static_assert(Cfg::MatrixW % Cfg::SIMD == 0, "mvau: SIMD must divide MatrixW");
     static_assert(Cfg::MatrixH % Cfg::PE == 0, "mvau: PE must divide MatrixH");
     static_assert(Cfg::LaneBits == 1 || Cfg::LaneBits == 8, "mvau: LaneBits is 1 (binary) or 8 (pixels)");
-    static_assert(Cfg::LaneBits == 1 || Cfg::SIMD <= 8, "mvau: at most 8 pixel lanes per word");
+    static_assert(Cfg::LaneBits == 1 || Cfg::SIMD <= 32, "mvau: at most 32 pixel lanes per word");
     static_assert(Cfg::AccBits >= 2 && Cfg::AccBits < 63, "mvau: AccBits in 2..62");
     static_assert(Cfg::LaneBits != 1 || (1ull << Cfg::AccBits) > Cfg::MatrixW + 1,
                   "mvau: AccBits too narrow for a popcount 0..MatrixW and its threshold MatrixW+1");

@@ -7,8 +7,10 @@ namespace pbdcae {
 
 // Reads a Rows x Cols map in raster order, one pixel word (IFMChannels lanes of
 // LaneBits, channel 0 in the lowest bits) per read.  For every output pixel it
-// emits the 9 taps in (ky, kx) order, each tap as IFMChannels/SIMD words of SIMD
-// lanes: the lane order of the weights of the layer's mvau.
+// emits the 9 taps in (ky, kx) order as words of SIMD lanes, the lane order of the
+// weights of the layer's mvau: a tap split into IFMChannels/SIMD words when SIMD
+// divides the channels, or SIMD/IFMChannels whole taps per word (up to the whole
+// 3x3 window, SIMD = 9 * IFMChannels) when the channels divide SIMD.
 //
 // Taps outside the map are the all-zero word: pixel value 0 for the uint8 first
 // layer, bit 0 (= -1) for binary maps; training pads the same way.
@@ -19,22 +21,25 @@ namespace pbdcae {
 // Cfg (the conv layer's struct in src/config.h):
 //   Rows, Cols    map size
 //   IFMChannels   lanes per pixel
-//   SIMD          lanes per emitted word (divides IFMChannels)
+//   SIMD          lanes per emitted word: divides IFMChannels, or a multiple of it dividing 9 * IFMChannels
 //   LaneBits      1 (binary map) or 8 (camera pixels)
 //
-// Cycles: Rows*Cols*9*IFMChannels/SIMD emitting + (Rows+Cols+1) filling, II = 1.
+// Cycles: Rows*Cols*(9*IFMChannels/SIMD) emitting + (Rows+Cols+1) filling, II = 1.
 template <class Cfg>
 void sliding_window_3x3(hls::stream<ap_uint<Cfg::IFMChannels * Cfg::LaneBits> >& in,
                         hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& out) {
-    static_assert(Cfg::IFMChannels % Cfg::SIMD == 0, "sliding_window_3x3: SIMD must divide IFMChannels");
+    static_assert(Cfg::IFMChannels % Cfg::SIMD == 0 ||
+                  (Cfg::SIMD % Cfg::IFMChannels == 0 && (9 * Cfg::IFMChannels) % Cfg::SIMD == 0),
+                  "sliding_window_3x3: SIMD must divide IFMChannels, or be a multiple of it dividing 9 * IFMChannels");
     static_assert(Cfg::Rows >= 1 && Cfg::Cols >= 3,
                   "sliding_window_3x3: at least 3 columns (the line buffer's DEPENDENCE needs Cols + 1 > 3)");
     const unsigned Rows = Cfg::Rows, Cols = Cfg::Cols, Channels = Cfg::IFMChannels;
     const unsigned SIMD = Cfg::SIMD, LaneBits = Cfg::LaneBits;
     const unsigned PixelBits = Channels * LaneBits;
     const unsigned WordBits = SIMD * LaneBits;
-    const unsigned WordsPerTap = Channels / SIMD;
-    const unsigned WordsPerPixel = 9 * WordsPerTap;
+    const unsigned WordsPerTap = SIMD <= Channels ? Channels / SIMD : 1;   // a tap split over words
+    const unsigned TapsPerWord = SIMD <= Channels ? 1 : SIMD / Channels;   // or whole taps in one word
+    const unsigned WordsPerPixel = 9 * WordsPerTap / TapsPerWord;
     // Positions (r, c) run over 0..Rows x 0..Cols: the extra row and column let
     // the window centre (r-1, c-1) reach the last row and column, and the extra
     // column shifts in the zero column that pads the next row's left edge.
@@ -82,10 +87,20 @@ void sliding_window_3x3(hls::stream<ap_uint<Cfg::IFMChannels * Cfg::LaneBits> >&
         }
         const bool emits = (r >= 1) && (c >= 1);
         if (emits) {
-            ap_uint<PixelBits> tap = win[ky][kx];
-            ap_uint<WordBits> word = tap >> (part * WordBits);
+            ap_uint<WordBits> word;
+            if (TapsPerWord == 1) {
+                ap_uint<PixelBits> tap = win[ky][kx];
+                word = tap >> (part * WordBits);
+            } else {
+                // taps k*TapsPerWord .. +TapsPerWord-1, the first in the lowest lanes
+                for (unsigned t = 0; t < TapsPerWord; t++) {
+#pragma HLS UNROLL
+                    const unsigned tap = k * TapsPerWord + t;
+                    word.range(t * PixelBits + PixelBits - 1, t * PixelBits) = win[tap / 3][tap % 3];
+                }
+            }
             out.write(word);
-            if (++part == WordsPerTap) {
+            if (TapsPerWord == 1 && ++part == WordsPerTap) {
                 part = 0;
                 if (++kx == 3) {
                     kx = 0;

@@ -17,21 +17,29 @@ void axis_to_pixels(hls::stream<axis_beat_t>& in, hls::stream<ap_uint<24> >& out
     }
 }
 
-// One InBits word -> InBits/OutBits words, lowest bits first: a pixel or vector
-// word becomes the SIMD-lane words of the next matrix-vector unit.
+// InWords words of InBits -> the same bits as words of OutBits, lowest bits first: a pixel
+// or vector word becomes the SIMD-lane words of the next matrix-vector unit, whether SIMD is
+// narrower than the incoming word (split), wider (merge) or neither (256 -> 448).  Each
+// iteration does one thing: write a word when OutBits are buffered, else read one.
+// Cycles: InWords + OutWords, II = 1.  Storage: one InBits + OutBits bit register.
 template <unsigned InBits, unsigned OutBits, unsigned InWords>
-void split_words(hls::stream<ap_uint<InBits> >& in, hls::stream<ap_uint<OutBits> >& out) {
-    static_assert(InBits % OutBits == 0, "split_words: OutBits must divide InBits");
-    const unsigned Parts = InBits / OutBits;
-    ap_uint<InBits> word = 0;
-    unsigned part = 0;
-    for (unsigned i = 0; i < InWords * Parts; i++) {
+void resize_words(hls::stream<ap_uint<InBits> >& in, hls::stream<ap_uint<OutBits> >& out) {
+    static_assert((InBits * InWords) % OutBits == 0, "resize_words: OutBits must divide InBits * InWords");
+    const unsigned OutWords = InBits * InWords / OutBits;
+    ap_uint<InBits + OutBits> buf = 0;
+    unsigned fill = 0;                     // buffered bits, < InBits + OutBits
+    for (unsigned i = 0; i < InWords + OutWords; i++) {
 #pragma HLS PIPELINE II=1
         PBDCAE_LOOP_ITERATION();
-        if (part == 0) word = in.read();
-        out.write(word.range(OutBits - 1, 0));
-        if (Parts > 1) word >>= OutBits;
-        if (++part == Parts) part = 0;
+        if (fill >= OutBits) {
+            out.write(buf.range(OutBits - 1, 0));
+            buf >>= OutBits;
+            fill -= OutBits;
+        } else {
+            ap_uint<InBits + OutBits> word = in.read();
+            buf |= word << fill;
+            fill += InBits;
+        }
     }
 }
 

@@ -16,9 +16,10 @@ def usual_mode(path: str) -> None:
 
 
 @contextmanager
-def atomic_path(path: str, prefix: str = ".tmp-", suffix: str = ""):
+def atomic_path(path: str, prefix: str = ".tmp-", suffix: str = "", replace: bool = True):
     """with atomic_path("out.json", suffix=".json") as tmp: write tmp  -> renamed to out.json on
-    success, removed on any exception (a kill leaves at most a dot-file, never a partial `path`)."""
+    success, removed on any exception (a kill leaves at most a dot-file, never a partial `path`).
+    replace=False publishes create-or-fail (a hard link: FileExistsError if `path` appeared)."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=folder)
@@ -26,11 +27,28 @@ def atomic_path(path: str, prefix: str = ".tmp-", suffix: str = ""):
     try:
         yield tmp
         usual_mode(tmp)
-        os.replace(tmp, path)
+        if replace:
+            os.replace(tmp, path)
+        else:
+            publish_file(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def publish_file(tmp: str, path: str) -> None:
+    """Create-or-fail: `path` appears complete, or FileExistsError if another writer made it."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise
+    except OSError:                  # a file system without hard links: the plain rename
+        if os.path.exists(path):
+            raise FileExistsError(17, "already exists", path) from None
+        os.rename(tmp, path)
+        return
+    os.unlink(tmp)
 
 
 def write_json_atomic(path: str, data, sort_keys: bool = True) -> None:
@@ -39,9 +57,9 @@ def write_json_atomic(path: str, data, sort_keys: bool = True) -> None:
         f.write("\n")
 
 
-def save_figure_atomic(fig, path: str) -> None:
+def save_figure_atomic(fig, path: str, replace: bool = True) -> None:
     """A matplotlib figure as PNG."""
-    with atomic_path(path, prefix=".fig-", suffix=".png") as tmp:
+    with atomic_path(path, prefix=".fig-", suffix=".png", replace=replace) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
 
 

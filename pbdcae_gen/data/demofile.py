@@ -14,14 +14,16 @@ and field of the first problem.
 """
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 
 import h5py
 import numpy as np
 
-from ..common.atomic import usual_mode
+from ..common.atomic import publish_file, usual_mode
 from ..common.errors import PbdcaeError
 from ..robot import GRIPPER_NAME, JOINT_NAMES
 
@@ -34,7 +36,7 @@ class DemoWriter:
     """with DemoWriter(path, height, width) as w: w.add_episode(...)  -> path appears complete or not at all."""
 
     def __init__(self, path: str, height: int, width: int, force: bool = True):
-        self.path, self.height, self.width = str(path), int(height), int(width)
+        self.path, self.height, self.width, self.force = str(path), int(height), int(width), force
         if os.path.exists(self.path) and not force:
             raise PbdcaeError(f"{self.path}: already exists (use --force to replace it)")
         folder = os.path.dirname(os.path.abspath(self.path))
@@ -57,6 +59,14 @@ class DemoWriter:
         joints = np.asarray(joints, dtype=np.float32)
         gripper = np.asarray(gripper, dtype=np.float32).reshape(-1, 1)
         check_episode_arrays(where, frames, joints, gripper, self.height, self.width)
+        # HDF5 reports a full disk only when its caches are written back, and then from
+        # destructors (or not at all, ending in a crash): check the room first (the frames
+        # uncompressed, an upper bound of what lzf stores), flush after each episode.
+        need = frames.nbytes + joints.nbytes + gripper.nbytes + (1 << 20)
+        free = shutil.disk_usage(os.path.dirname(os.path.abspath(self.tmp))).free
+        if free < need:
+            raise OSError(errno.ENOSPC, f"No space left on device (episode {name} needs up to {need >> 20} MiB, "
+                          f"{free >> 20} MiB free)", self.path)
         if split not in SPLITS:
             raise PbdcaeError(f"{where}: split {split!r}, expected one of {SPLITS}")
         g = self.episodes.create_group(name)
@@ -66,13 +76,26 @@ class DemoWriter:
         g.attrs.update({"rate_hz": float(rate_hz), "source": source, "robot": robot, "split": split})
         for k, v in extra.items():
             g.attrs[k] = v
+        self.file.flush()
         self.count += 1
 
     def close(self, ok: bool = True) -> None:
-        self.file.close()
+        try:
+            self.file.close()
+        except (OSError, RuntimeError):
+            if ok:
+                os.unlink(self.tmp)
+                raise
         if ok and self.count:
             usual_mode(self.tmp)
-            os.replace(self.tmp, self.path)
+            if self.force:
+                os.replace(self.tmp, self.path)
+            else:                                   # create-or-fail: a concurrent writer may have won
+                try:
+                    publish_file(self.tmp, self.path)
+                except FileExistsError:
+                    os.unlink(self.tmp)
+                    raise PbdcaeError(f"{self.path}: already exists (written meanwhile; use --force to replace it)") from None
         else:
             os.unlink(self.tmp)
             if ok:

@@ -12,7 +12,7 @@ from ..common.atomic import save_figure_atomic
 from ..robot import JOINT_NAMES
 
 
-def show_episode(data: str, episode: str, output: str, frames: int = 16) -> str:
+def show_episode(data: str, episode: str, output: str, frames: int = 16, force: bool = True) -> str:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -46,6 +46,9 @@ def show_episode(data: str, episode: str, output: str, frames: int = 16) -> str:
     fig.suptitle(f"{os.path.basename(data)}: episode {ep.name} ({ep.split}, {ep.length} steps, {ep.source})",
                  fontsize=9)
     fig.tight_layout()
-    save_figure_atomic(fig, output)
+    try:
+        save_figure_atomic(fig, output, replace=force)
+    except FileExistsError:
+        raise PbdcaeError(f"{output}: already exists (written meanwhile; use --force to replace it)") from None
     plt.close(fig)
     return output

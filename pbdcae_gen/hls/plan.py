@@ -95,7 +95,7 @@ class MatrixLayer:
 
     @property
     def in_words(self) -> int:
-        """Stream words per input vector of a dense layer (the split adapter's count)."""
+        """Stream words per input vector of a dense layer (the resize adapter's count)."""
         return self.matrix_w // self.in_word_lanes
 
     @property
@@ -152,7 +152,7 @@ class Boundary:
 class Stage:
     """One process of the dataflow region, as data: hls.render turns it into a C++ function
     (the kernel call for each kind lives in layers.cpp.j2)."""
-    kind: str              # read_pixels | window | split | mvau | pool | write_features
+    kind: str              # read_pixels | window | resize | mvau | pool | write_features
     name: str              # C++ function name
     layer: str             # bundle layer whose config struct (<layer>_cfg) it instantiates
     in_bits: int           # stream word widths
@@ -202,6 +202,7 @@ class HardwarePlan:
     def ap_int_max_w(self) -> int:
         """AP_INT_MAX_W for both compilers: the widest ap_uint the project uses (at least ap_int's 1024)."""
         widths = [s.in_bits for s in self.stages] + [s.out_bits for s in self.stages]
+        widths += [s.in_bits + s.out_bits for s in self.stages if s.kind == "resize"]   # its buffer
         widths += [m.limb_bits * m.limbs for m in self.matrices]
         return max(1024, *widths)
 
@@ -245,6 +246,21 @@ def _matrix_layers(bundle: Bundle):
         mw, mh, nv, lanes = _lanes(lay, prev_word)
         yield lay, mw, mh, nv, lanes, (8 if lay.input == "uint8" else 1)
         prev_word = lay.out_shape[2] if lay.kind == CONV else lay.out_shape[0]
+
+
+def legal_simd(layer: Layer, in_word_lanes: int) -> list[int]:
+    """SIMD values a layer's kernels accept.  conv: a divisor of the input pixel's channels (a tap
+    split over words) or a multiple of them dividing the 9-tap window (whole taps per word, up to
+    the window; pixel lanes at most 32 per word); dense: a divisor of the incoming word."""
+    if layer.kind != CONV:                   # resize_words regroups the input vector into any SIMD
+        return divisors(int(np.prod(layer.in_shape)))
+    lanes = divisors(in_word_lanes)
+    if layer.kind == CONV:
+        c = in_word_lanes
+        lanes = sorted(set(lanes) | {c * d for d in (3, 9)})
+        if layer.input == "uint8":
+            lanes = [s for s in lanes if s <= 32]
+    return lanes
 
 
 def auto_fold(matrix_h: int, num_vectors: int, matrix_w: int, in_word_lanes: int, lane_bits: int,
@@ -292,11 +308,12 @@ def make_plan(bundle: Bundle, folding: dict[str, Fold] | None = None,
         if f.pe < 1 or mh % f.pe:
             raise PbdcaeError(f"fold {lay.name}: PE={f.pe} does not divide its {mh} output channels "
                               f"(legal PE: {', '.join(map(str, divisors(mh)))})")
-        if f.simd < 1 or lanes % f.simd:
-            raise PbdcaeError(f"fold {lay.name}: SIMD={f.simd} does not divide the {lanes} lanes of its input word "
-                              f"(legal SIMD: {', '.join(map(str, divisors(lanes)))})")
-        if lb == 8 and f.simd > 3:
-            raise PbdcaeError(f"fold {lay.name}: SIMD={f.simd}, the pixel layer takes at most 3 lanes (one pixel)")
+        legal = legal_simd(lay, lanes)
+        if f.simd not in legal:
+            what = (f"divide the {lanes} lanes of its input pixel, nor is it 3 or 9 whole pixels of the "
+                    f"{9 * lanes}-lane 3x3 window" if lay.kind == CONV else f"divide its {mw}-lane input vector")
+            raise PbdcaeError(f"fold {lay.name}: SIMD={f.simd} does not {what} "
+                              f"(legal SIMD: {', '.join(map(str, legal))})")
         m = MatrixLayer(lay, f, mw, mh, nv, lb, lanes)
         if m.integer_output and mh * m.out_bits > MAX_WORD_BITS:
             raise PbdcaeError(f"layer {lay.name}: {mh} outputs of {m.out_bits} bits exceed a {MAX_WORD_BITS}-bit word")
@@ -324,7 +341,7 @@ def _stages(bundle: Bundle, mats: dict[str, MatrixLayer]) -> list[Stage]:
             stages.append(Stage("window", f"{lay.name}_window", lay.name, cin * lb, in_bits,
                                 f"{lay.name}: 3x3 line buffer, {hh}x{ww}x{cin}, {simd} lanes per word"))
         else:
-            stages.append(Stage("split", f"{lay.name}_split", lay.name, word_bits, in_bits,
+            stages.append(Stage("resize", f"{lay.name}_resize", lay.name, word_bits, in_bits,
                                 f"{lay.name}: {word_bits}-bit words -> {simd}-lane words"))
         what = (f"{lay.name}: {m.matrix_h} x {m.matrix_w} {'pixel' if lb == 8 else 'binary'} lanes, "
                 f"{m.num_vectors} vector(s), {m.fold}, {m.cycles} cycles")

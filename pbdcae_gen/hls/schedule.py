@@ -13,7 +13,7 @@ from .plan import HardwarePlan, MatrixLayer, Stage
 
 # Pipeline depth of each kernel's loop (issue to write commit), cycles: an assumption of the
 # cycle model (a csynth report gives the real ones), small against any frame period.
-LATENCY = {"read_pixels": 2, "window": 3, "split": 2, "pool": 3, "mvau": 6, "write_features": 2}
+LATENCY = {"read_pixels": 2, "window": 3, "resize": 2, "pool": 3, "mvau": 6, "write_features": 2}
 
 
 @dataclass
@@ -41,11 +41,11 @@ def read_pixels(pixels: int) -> Schedule:
     return Schedule(pixels, _every(pixels), _every(pixels))
 
 
-def window(rows: int, cols: int, words_per_tap: int) -> Schedule:
+def window(rows: int, cols: int, words_per_pixel: int) -> Schedule:
     """sliding_window_3x3: positions (r, c) over (rows+1) x (cols+1); a position that emits
-    (r, c >= 1) takes 9 * words_per_tap iterations, each writing; any other takes one.  The
-    first iteration at a position reads when (r, c) lies inside the map."""
-    wpp = 9 * words_per_tap
+    (r, c >= 1) takes words_per_pixel iterations (9 * C / SIMD), each writing; any other takes
+    one.  The first iteration at a position reads when (r, c) lies inside the map."""
+    wpp = words_per_pixel
     r, c = np.meshgrid(np.arange(rows + 1), np.arange(cols + 1), indexing="ij")
     r, c = r.ravel(), c.ravel()
     emits = (r >= 1) & (c >= 1)
@@ -72,10 +72,19 @@ def pool(rows: int, cols: int) -> Schedule:
     return Schedule(len(i), i, i[w])
 
 
-def split(in_words: int, parts: int) -> Schedule:
-    """split_words: reads every parts-th iteration, writes every iteration."""
-    i = _every(in_words * parts)
-    return Schedule(len(i), i[i % parts == 0], i)
+def resize(in_words: int, in_bits: int, out_bits: int) -> Schedule:
+    """resize_words: one operation an iteration, a write when out_bits are buffered, else a read."""
+    out_words = in_words * in_bits // out_bits
+    n = in_words + out_words
+    reads, writes, fill = [], [], 0
+    for i in range(n):
+        if fill >= out_bits:
+            writes.append(i)
+            fill -= out_bits
+        else:
+            reads.append(i)
+            fill += in_bits
+    return Schedule(n, np.array(reads, np.int64), np.array(writes, np.int64))
 
 
 def write_features(features: int) -> Schedule:
@@ -93,11 +102,11 @@ def stage_schedule(plan: HardwarePlan, s: Stage) -> Schedule:
         return read_pixels(h * w)
     if s.kind == "window":
         h, w, cin = m.layer.in_shape
-        return window(h, w, cin // m.fold.simd)
+        return window(h, w, 9 * cin // m.fold.simd)
     if s.kind == "mvau":
         return mvau(m.num_vectors, m.nf, m.sf)
-    if s.kind == "split":
-        return split(m.in_words, m.in_word_bits // (m.fold.simd * m.lane_bits))
+    if s.kind == "resize":
+        return resize(m.in_words, m.in_word_bits, m.fold.simd * m.lane_bits)
     if s.kind == "write_features":
         return write_features(m.matrix_h)
     raise ValueError(f"stage {s.name}: unknown kind {s.kind!r}")
