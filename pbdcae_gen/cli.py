@@ -20,7 +20,14 @@ def _plan(bundle, args):
     from .hls import dataflow
     from .hls.plan import make_plan, parse_fold_overrides
     plan = make_plan(bundle, parse_fold_overrides(args.fold), args.clock_mhz, args.target_fps)
-    return plan, dataflow.sized(plan, dataflow.parse_depth_overrides(args.fifo_depth, plan))
+    overrides = dataflow.parse_depth_overrides(args.fifo_depth, plan)
+    baseline = None
+    if overrides:                        # what the hand-set depths cost against sizing them all
+        free = make_plan(bundle, parse_fold_overrides(args.fold), args.clock_mhz, args.target_fps)
+        baseline = dataflow.sized(free).run.period
+    tp = dataflow.sized(plan, overrides)
+    tp.sized_period_without_overrides = baseline
+    return plan, tp
 
 
 def _refuse_existing(paths, force: bool) -> None:

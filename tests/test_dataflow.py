@@ -83,6 +83,7 @@ def test_exported_top_carries_the_sized_depths_and_ap_ctrl_chain(tmp_path):
                        cwd=tmp_path)
     assert rc == 0, err
     assert re.search(r"frame period: [\d,]+ cycles \([\d.]+ fps at 200 MHz, cycle model\)", out)
+    assert re.search(r"--fifo-depth as given: [\d,]+ cycles against [\d,]+ with every depth sized", out)
     top = (tmp_path / "hls" / "src" / "pbdcae_encoder.cpp").read_text()
     assert "#pragma HLS INTERFACE ap_ctrl_chain port=return bundle=control" in top
     assert "#pragma HLS STREAM variable=conv1_window_out depth=7" in top

@@ -221,6 +221,7 @@ class Throughput:
     fifo_lut: int
     fifo_bram18: int
     sizing_runs: int = 0
+    sized_period_without_overrides: float | None = None   # set by the CLI when --fifo-depth was given
 
 
 def sized(plan: HardwarePlan, overrides: dict[str, int] | None = None) -> Throughput:

@@ -121,5 +121,9 @@ def estimate_table(plan, tp=None) -> str:
     out.append(f"with ap_ctrl_hs (no frame overlap): {tp.no_overlap_period:,.0f} cycles, "
                f"{fps(tp.no_overlap_period):.1f} fps (cycle model)")
     out.append(f"first-frame latency: {run.latency:,} cycles, {run.latency / (mhz * 1e3):.2f} ms (cycle model)")
+    if tp.sized_period_without_overrides:
+        base = tp.sized_period_without_overrides
+        out.append(f"--fifo-depth as given: {run.period:,.0f} cycles against {base:,.0f} with every depth sized, "
+                   f"{fps(run.period) - fps(base):+.1f} fps (cycle model)")
     out.append(f"frame period: {run.period:,.0f} cycles ({fps(run.period):.1f} fps at {mhz:g} MHz, cycle model)")
     return "\n".join(out)
