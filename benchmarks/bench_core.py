@@ -77,7 +77,7 @@ def main() -> None:
     print(f"peak memory: this process {peak_mb(resource.RUSAGE_SELF):.0f} MB, "
           f"compilers {peak_mb(resource.RUSAGE_CHILDREN):.0f} MB   (goal < 4096 MB)")
     print(f"folding: {', '.join(f'{k} {v}' for k, v in plan.folding.items())}; "
-          f"{plan.fps_estimate():.1f} fps at {plan.clock_mhz:g} MHz (II=1 estimate)")
+          f"{plan.fps_estimate():.1f} fps at {plan.clock_mhz:g} MHz (trip count)")
     print(f"(module {b.module_path.name}; work dir {work})")
 
 

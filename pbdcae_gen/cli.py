@@ -119,7 +119,7 @@ def cmd_dataflow(args) -> None:
     run = dataflow.run_model(plan, overrides, frames=args.frames, overlap=not args.no_overlap)
     print(f"cycle model of {args.project}: {len(plan.stages)} stages, {args.frames} frames, "
           f"{'ap_ctrl_hs (no overlap)' if args.no_overlap else 'ap_ctrl_chain (frames overlap)'}")
-    print(f"{'stage':16} {'busy':>11} {'wait input':>11} {'wait output':>12} {'wait region':>12}  (cycles per frame)")
+    print(f"{'stage':16} {'busy':>11} {'wait input':>11} {'wait output':>12} {'wait region':>12}  (cycles per frame, cycle model)")
     for st in run.stages:
         per = lambda v: f"{v / args.frames:,.0f}"          # noqa: E731
         print(f"{st.name:16} {per(st.busy):>11} {per(st.read_stall):>11} {per(st.write_stall):>12} "

@@ -343,17 +343,31 @@ def test_loss_weights_all_zero_and_stale_checkpoint_temporaries(world, tmp_path,
     assert not (run / ".ckpt-killed.pt").exists()
 
 
-def test_a_full_disk_during_data_synth(tmp_path, capsys):
-    """A real 2 MiB file system (tmpfs; needs root, as CI runs): one error line, no .part left."""
+def test_a_full_disk_during_data_synth(tmp_path, capsys, monkeypatch):
+    """A real 2 MiB file system (tmpfs, where the machine lets us mount one: root, as CI runs);
+    elsewhere the same folder with the free space the writer sees cut to 2 MiB.  One error
+    line, no .part left."""
     import subprocess
     disk = tmp_path / "disk"
     disk.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)], capture_output=True).returncode:
-        pytest.skip("cannot mount a small tmpfs here (not root)")
+    try:
+        mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)],
+                                 capture_output=True).returncode == 0
+    except OSError:                          # no mount command at all
+        mounted = False
+    if not mounted:
+        real = shutil.disk_usage
+        def two_mib(p):                      # 2 MiB less what the folder already holds
+            if not str(p).startswith(str(disk)):
+                return real(p)
+            used = sum(f.stat().st_size for f in disk.iterdir())
+            return real(p)._replace(free=max(0, (2 << 20) - used))
+        monkeypatch.setattr(shutil, "disk_usage", two_mib)
     try:
         rc, err = check_contract(["data", "synth", "-o", disk / "d.h5", "--episodes", "20", "--size", "64x64",
                                   "--length", "40", "--quiet"], capsys, tmp_path / "none", disk / "d.h5")
         assert rc == 2 and "No space left on device" in err
         assert os.listdir(disk) == []
     finally:
-        subprocess.run(["umount", str(disk)], capture_output=True)
+        if mounted:
+            subprocess.run(["umount", str(disk)], capture_output=True)

@@ -191,7 +191,9 @@ void dense_channels_avx512(const Layer& L, const uint64_t* const* rowp, int rows
     binary_channels_avx512(L, rowp, rows, run, o);
 }
 
-// one output row of a binary conv, the vector path: window gathered (dense when C % 64 != 0)
+// one output row of a binary conv, the vector path.  The portable loop in Encoder::conv_binary
+// repeats its shape on purpose: the always-inline AVX-512 kernels inline only into a function
+// compiled for that target, and the portable path must not be.: window gathered (dense when C % 64 != 0)
 __attribute__((target("avx512f,avx512bw,avx512vpopcntdq")))
 void conv_binary_row_avx512(const Layer& L, const uint64_t* padded, size_t row_words, int y, uint64_t* out,
                             uint64_t* col);

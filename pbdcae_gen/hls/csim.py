@@ -97,7 +97,7 @@ def _compiler_id(cxx: str) -> bytes:
     return subprocess.run([cxx, "--version"], capture_output=True).stdout + sys.version.encode()
 
 
-def _run_jobs(jobs: list[list[str]], parallel: int, log: Path | None = None) -> None:
+def _run_jobs(jobs: list[list[str]], parallel: int, log: Path | None = None, what: str = "C-sim build") -> None:
     """Run compiler commands, at most `parallel` at once; output appended to log."""
     running: list[tuple[subprocess.Popen, list[str]]] = []
     pending = list(jobs)
@@ -121,7 +121,7 @@ def _run_jobs(jobs: list[list[str]], parallel: int, log: Path | None = None) -> 
         cmd, out = failure
         lines = [ln for ln in out.splitlines() if "error" in ln.lower()] or out.splitlines()
         where = f" (full log: {log})" if log else ""
-        raise PbdcaeError(f"C-sim build failed: {cmd[-1]}: {(lines or ['?'])[0].strip()}{where}")
+        raise PbdcaeError(f"{what} failed: {cmd[-1]}: {(lines or ['?'])[0].strip()}{where}")
 
 
 def cache_dir() -> Path:
@@ -186,7 +186,7 @@ def host_extension(source: Path, name: str, extra_flags: tuple = ()):
         log = cache_dir() / f"{name}-build.log"          # kept: the error names it
         log.unlink(missing_ok=True)
         try:
-            _run_jobs([[cxx, *flags, str(source), "-o", str(tmp / final.name)]], 1, log)
+            _run_jobs([[cxx, *flags, str(source), "-o", str(tmp / final.name)]], 1, log, f"build of {source.name}")
             os.replace(tmp / final.name, final)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -32,7 +32,7 @@ def bench_cpu(bundle, source: str, model_path: str, frames: int = 50, threads: i
     lines = [f"CPU encoder on {source} ({h}x{w}, {len(bundle.layers)} layers), {threads} thread(s), "
              f"path {enc.isa}, {frames} frames, batch 1 (measured):"]
     cpu_ms = _ms(enc.integers, batch, frames)
-    per_layer = np.mean([enc._enc.layer_seconds(f, threads) for f in batch], axis=0) * 1e3
+    per_layer = np.mean([enc.layer_seconds(f) for f in batch], axis=0) * 1e3
     lines.append("  " + ", ".join(f"{lay.name} {t:.3f}" for lay, t in zip(bundle.layers, per_layer)) + "  (ms per layer)")
     rows = [("cpu (bit-packed)", cpu_ms)]
     rows.append(("golden (numpy)", _ms(lambda f: run_encoder(bundle, f), batch, max(2, frames // 25))))

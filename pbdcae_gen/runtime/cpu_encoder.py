@@ -113,6 +113,10 @@ class CpuEncoder:
         """The feature layer's +-1 dot products, as the FPGA sends them."""
         return self._enc.run(self._frame(frame), False, self.threads)[-1].astype(np.int64)
 
+    def layer_seconds(self, frame: np.ndarray) -> list[float]:
+        """Wall time of each layer on one frame (measured, for `pbdcae-gen bench cpu`)."""
+        return list(self._enc.layer_seconds(self._frame(frame), self.threads))
+
     def run_layers(self, frame: np.ndarray) -> dict[str, np.ndarray]:
         """Every layer's output in the golden model's layout (bits uint8 0/1, integers int64)."""
         outs = self._enc.run(self._frame(frame), True, self.threads)
