@@ -112,7 +112,7 @@ class LstmRun:
     model: object           # motion.model.MotionLSTM, eval mode
     norm: object            # motion.model.Normalizer
     payload: dict           # the lstm.pt dict (dims, encoder record, meta)
-    encoder: object         # vision.model.PBDCAE, eval mode
+    encoder: object         # vision.model.PBDCAE, eval mode; None for the oracle (motion/oracle.py)
     encoder_path: str
 
     def host_arrays(self) -> dict:
@@ -129,6 +129,8 @@ def open_lstm_run(path: str | Path) -> LstmRun:
     run = str(path)
     model, norm, payload = load_lstm(run)
     enc_path = payload["encoder"].get("run", "")
+    if enc_path == "oracle" and payload["encoder"].get("variant") == "oracle":
+        return LstmRun(run, model, norm, payload, None, "oracle")     # motion/oracle.py: no image encoder
     if not isinstance(enc_path, str) or not os.path.exists(enc_path):
         raise PbdcaeError(f"{run}: its encoder {enc_path!r} is missing (moved? the LSTM records its path)")
     encoder, _ = load_checkpoint(enc_path)

@@ -254,7 +254,7 @@ def cmd_data_synth(args) -> None:
     from .data.synthesize import synthesize
     h, w = _size_of(args)
     r = synthesize(args.output, args.episodes, args.seed, h, w, args.length, progress=not args.quiet,
-                   force=args.force)
+                   force=args.force, val_every=args.val_every)
     print(f"wrote {args.output}: {r['episodes']} episodes, {r['frames']} frames of {h}x{w} "
           f"({r['frames'] / r['seconds']:.0f} frames/s); scripted fold succeeded in {r['fold_success']}")
 
@@ -291,6 +291,7 @@ def cmd_train_dcae(args) -> None:
                       frames_per_epoch=args.frames_per_epoch, val_frames=args.val_frames,
                       checkpoint_every=args.checkpoint_every, device=args.device, workers=args.workers,
                       threads=args.threads, init_from=args.init_from or "", resume=args.resume, force=args.force,
+                      foreground_weight=args.foreground_weight,
                       progress=not args.quiet)
     r = train(s)
     if int(os.environ.get("RANK", "0")) == 0:            # under torchrun only rank 0 reports
@@ -307,34 +308,85 @@ def cmd_eval_dcae(args) -> None:
 
 def cmd_eval_readback(args) -> None:
     from .motion.features import encode_frames
-    from .motion.readback import corner_dataset, readback
+    from .motion.readback import corner_dataset, mlp_readback, readback
     from .vision.checkpoint import load_checkpoint, resolve_model_path
     from .vision.export import model_to_bundle
+    if args.output:
+        check_output(args.output, [*args.runs, args.data])
+        _refuse_existing([os.path.join(args.output, "readback.json")], args.force)
+    probes = ("ridge", "mlp") if args.probe == "both" else (args.probe,)
+    results = []
     print(f"corner read-back from frame {args.frame} of each episode of {args.data} "
-          f"(ridge regression; errors on the validation episodes, cm):")
-    print(f"{'encoder':30} {'variant':>7} {'error':>7} {'max':>7} {'mean-baseline':>14} {'corner spread':>14}")
+          f"({' and '.join(probes)} probe; errors on the validation episodes, cm):")
+    print(f"{'encoder':30} {'variant':>7} {'probe':>6} {'error':>7} {'max':>7} {'mean-baseline':>14} {'corner spread':>14}")
     for run in args.runs:
         model, _ = load_checkpoint(resolve_model_path(run))
         bundle = model_to_bundle(model) if model.binary_encoder else None
         sets = corner_dataset(lambda frames: encode_frames(model, frames, bundle), args.data, args.frame)
-        r = readback(*sets["train"], *sets["val"])
-        print(f"{run:30} {model.cfg.variant:>7} {r['val_error_cm']:>7.2f} {r['val_error_cm_max']:>7.2f} "
-              f"{r['mean_baseline_cm']:>14.2f} {r['corner_spread_cm']:>14.2f}   "
-              f"({r['train_episodes']} train / {r['val_episodes']} val episodes, {r['features']} features, "
-              f"alpha {r['alpha']:g})")
+        for probe in probes:
+            r = (readback if probe == "ridge" else mlp_readback)(*sets["train"], *sets["val"])
+            results.append({"encoder": os.path.abspath(run), "variant": model.cfg.variant, "probe": probe, **r})
+            extra = f"alpha {r['alpha']:g}" if probe == "ridge" else f"stopped at step {r['best_step']}"
+            print(f"{run:30} {model.cfg.variant:>7} {probe:>6} {r['val_error_cm']:>7.2f} {r['val_error_cm_max']:>7.2f} "
+                  f"{r['mean_baseline_cm']:>14.2f} {r['corner_spread_cm']:>14.2f}   "
+                  f"({r['train_episodes']} train / {r['val_episodes']} val episodes, {r['features']} features, {extra})")
+    if args.output:
+        from .common.atomic import write_json_atomic
+        os.makedirs(args.output, exist_ok=True)
+        write_json_atomic(os.path.join(args.output, "readback.json"),
+                          {"data": os.path.abspath(args.data), "frame": args.frame, "unit": "cm",
+                           "target": "table position of the corner the operator grasps", "results": results})
+        print(f"wrote {args.output}/readback.json")
 
 
 def cmd_train_lstm(args) -> None:
     from .motion.train import LstmSettings, train_lstm
-    check_output(args.output, [args.encoder, args.data])
+    check_output(args.output, [args.data] + ([] if args.encoder == "oracle" else [args.encoder])
+                 + ([args.init_from] if args.init_from else []))
     s = LstmSettings(encoder=args.encoder, data=args.data, output=args.output, epochs=args.epochs,
                      batch_size=args.batch_size, lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
                      alpha=args.alpha, beta=args.beta, gamma=args.gamma, seed=args.seed, clip=args.clip,
                      init=args.init, joint_norm=args.joint_norm, val_every=args.val_every, device=args.device,
-                     threads=args.threads, resume=args.resume, force=args.force, progress=not args.quiet)
+                     threads=args.threads, resume=args.resume, force=args.force, progress=not args.quiet,
+                     init_from=os.path.abspath(args.init_from) if args.init_from else "")
     r = train_lstm(s)
     print(f"{args.output}: {r.get('epoch', 0)} epoch(s), loss {r.get('loss', float('nan')):.5f}, "
           f"multi-step joint RMSE on val {r.get('val_joint_rmse_deg')} deg")
+
+
+def cmd_train_dagger(args) -> None:
+    from .motion.dagger import DaggerSettings, run_dagger
+    check_output(args.output, [args.policy, args.data])
+    s = DaggerSettings(policy=args.policy, data=args.data, output=args.output, rounds=args.rounds,
+                       episodes=args.episodes, steps=args.steps, epochs=args.epochs, batch_size=args.batch_size,
+                       lr=args.lr, lr_min=args.lr_min, dagger_weight=args.dagger_weight, expert_mix=args.expert_mix,
+                       backend=args.backend, gripper_rule=args.gripper_rule, seed=args.seed, threads=args.threads,
+                       resume=args.resume, force=args.force, progress=not args.quiet)
+    r = run_dagger(s)
+    rates = ", ".join(f"round {x['round']}: {x['successes']}/{x['episodes']}" for x in r["rounds"])
+    print(f"{args.output}: {len(r['rounds'])} DAgger round(s); rollout successes while collecting ({rates}); "
+          f"the policy is {r['result']}")
+
+
+def _variants(text: str) -> tuple[str, ...]:
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
+def cmd_recipe_show(args) -> None:
+    import shlex
+    from .motion.recipes import DESCRIPTIONS, steps_of
+    steps = steps_of(args.name, args.scale, args.output, _variants(args.variants))
+    print(f"# recipe {args.name} ({DESCRIPTIONS[args.name]}), scale {args.scale}: {len(steps)} steps")
+    for step, argv in steps:
+        print(f"pbdcae-gen {shlex.join(argv)}")
+
+
+def cmd_recipe_run(args) -> None:
+    from .motion.recipes import run_recipe
+    st = run_recipe(args.name, args.output, args.scale, _variants(args.variants), resume=args.resume,
+                    force=args.force)
+    print(f"recipe {args.name} [{args.scale}]: {len(st['done'])} steps done in {args.output} "
+          f"(closed loop: {args.output}/rollouts/<variant>/rollouts.json, open loop: {args.output}/eval-lstm/lstm.json)")
 
 
 def cmd_eval_lstm(args) -> None:
@@ -474,6 +526,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--size", default="142x142", help="frame HEIGHTxWIDTH")
     p.add_argument("--preset", choices=sorted(PRESETS), help="frame size of this model preset (overrides --size)")
     p.add_argument("--length", type=count(20, 100000), default=440, help="nominal steps per episode (10 Hz)")
+    p.add_argument("--val-every", type=count(1, 10 ** 6), default=3,
+                   help="every N-th episode (N-1, 2N-1, ...) is validation (3: the paper's 50/25 of 75)")
     p.add_argument("--force", action="store_true", help="replace an existing file")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_data_synth)
@@ -522,6 +576,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=count(0, 64), default=0, help="DataLoader worker processes")
     p.add_argument("--threads", type=THREADS, default=0, help="torch CPU threads (0: default)")
     p.add_argument("--init-from", help="start from this checkpoint's weights (fine-tune; fresh optimizer)")
+    p.add_argument("--foreground-weight", type=number(0.0, 1e6), default=0.0,
+                   help="pixels off the scene's static background (towel, arms) weigh 1 + this in the loss "
+                        "(0: the paper's plain MSE; synthetic data only)")
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder")
     p.add_argument("--force", action="store_true", help="restart, replacing an existing run")
     p.add_argument("--quiet", action="store_true")
@@ -542,10 +599,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("runs", nargs="+", help="DCAE run folders or checkpoints")
     p.add_argument("--data", required=True, help="a synthetic demonstration file (its episodes' seeds give the corners)")
     p.add_argument("--frame", type=count(0, 10 ** 6), default=0, help="which frame of each episode (0: before the arm moves)")
+    p.add_argument("--probe", default="ridge", choices=("ridge", "mlp", "both"),
+                   help="ridge: linear; mlp: two hidden layers of 128 (needs >= 10 training episodes)")
+    p.add_argument("-o", "--output", help="also write readback.json here")
+    p.add_argument("--force", action="store_true", help="replace an earlier readback.json")
     p.set_defaults(func=cmd_eval_readback)
 
     p = tr.add_parser("lstm", help="train the LSTM motion generator on an encoder's features")
-    p.add_argument("--encoder", required=True, help="DCAE run folder or checkpoint")
+    p.add_argument("--encoder", required=True,
+                   help="DCAE run folder or checkpoint; 'oracle': the demonstrator's towel state instead of image "
+                        "features (a diagnostic, motion/oracle.py; synthetic data only)")
     p.add_argument("--data", required=True)
     p.add_argument("-o", "--output", required=True, help="run folder (lstm.pt, log.csv, tb/, run.json)")
     p.add_argument("--epochs", type=count(1, 1_000_000), default=300, help="total epochs (also with --resume)")
@@ -563,6 +626,7 @@ def parser() -> argparse.ArgumentParser:
                    help="LSTM gate biases: chrono (memory time scales up to the episode length) or torch's default")
     p.add_argument("--joint-norm", choices=("pooled", "per-joint"), default="pooled",
                    help="one std for all 12 joints (loss in degrees) or one per joint")
+    p.add_argument("--init-from", help="start from this LSTM run's weights and normalization (same encoder)")
     p.add_argument("--val-every", type=count(1, 1_000_000), default=10, help="multi-step validation every N epochs")
     p.add_argument("--device", default="auto")
     p.add_argument("--threads", type=THREADS, default=0)
@@ -570,6 +634,46 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_train_lstm)
+
+    p = tr.add_parser("dagger", help="DAgger: roll the policy out, label its states with the scripted operator, "
+                                     "retrain on demonstrations + visits (synthetic demonstrator)")
+    p.add_argument("--policy", required=True, help="the round-0 `train lstm` run")
+    p.add_argument("--data", required=True, help="its demonstration file (trained on in every round)")
+    p.add_argument("-o", "--output", required=True, help="DAgger folder (dagger.json, round_RR/)")
+    p.add_argument("--rounds", type=count(1, 1000), default=3, help="total rounds (also with --resume)")
+    p.add_argument("--episodes", type=count(1, 100000), default=40, help="rollouts per round")
+    p.add_argument("--steps", type=count(2, 100000), default=480, help="steps per rollout")
+    p.add_argument("--epochs", type=count(1, 1_000_000), default=20, help="training epochs per round")
+    p.add_argument("--batch-size", type=count(1, 65536), default=16, help="episodes per batch (each kind)")
+    p.add_argument("--lr", type=POSITIVE, default=5e-4, help="start of each round's cosine schedule")
+    p.add_argument("--lr-min", type=NONNEGATIVE, default=1e-5)
+    p.add_argument("--dagger-weight", type=POSITIVE, default=1.0, help="weight of the visits' single-step loss")
+    p.add_argument("--expert-mix", type=number(0.0, 1.0), default=0.0,
+                   help="probability per step of executing the expert's command instead of the policy's (beta)")
+    p.add_argument("--backend", default="cpu", choices=["torch", "golden", "cpu", "oracle"],
+                   help="encoder backend of the rollouts (cpu: bit-exact and fastest; fp encoders need torch)")
+    p.add_argument("--gripper-rule", default="raw", choices=["raw", "hysteresis"])
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--threads", type=THREADS, default=0)
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--force", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_train_dagger)
+
+    rc = sub.add_parser("recipe", help="named recipes: the whole study in one command (motion/recipes.py)"
+                        ).add_subparsers(dest="recipe_command", required=True)
+    from .motion.recipes import RECIPES, SCALES
+    for name, helptext in (("show", "print the commands a recipe runs"), ("run", "run a recipe's steps")):
+        p = rc.add_parser(name, help=helptext)
+        p.add_argument("name", choices=sorted(RECIPES), help="paper: the reproduction; beyond-paper: issue 16's")
+        p.add_argument("-o", "--output", required=(name == "run"), default="DIR", help="the recipe's folder")
+        p.add_argument("--scale", default="full", choices=sorted(SCALES),
+                       help="full: the documented budget (hours on a CPU); ci: tiny preset, seconds per step")
+        p.add_argument("--variants", default="pb,fp", help="comma-separated encoder variants (pb, fp, fb)")
+        if name == "run":
+            p.add_argument("--resume", action="store_true", help="continue after the last finished step")
+            p.add_argument("--force", action="store_true", help="restart, replacing the folder")
+        p.set_defaults(func=cmd_recipe_show if name == "show" else cmd_recipe_run)
 
     p = ev.add_parser("lstm", help="multi-step joint prediction error of trained LSTMs")
     p.add_argument("runs", nargs="+")
@@ -584,8 +688,11 @@ def parser() -> argparse.ArgumentParser:
                            ("rollout", "closed loop in the synthetic demonstrator")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--policy", required=True, help="`train lstm` run folder, or an exported folder with host/")
-        p.add_argument("--backend", default="golden", choices=["torch", "golden", "cpu", "csim", "fpga"],
-                       help="encoder: torch (float reference), golden (numpy), cpu (bit-packed C++), csim, fpga (on the board)")
+        p.add_argument("--backend", default="golden",
+                       choices=["torch", "golden", "cpu", "csim", "fpga"] + (["oracle"] if name == "rollout" else []),
+                       help="encoder: torch (float reference), golden (numpy), cpu (bit-packed C++), csim, fpga (on the board)"
+                            + ("; oracle: the demonstrator's towel state, for LSTMs trained with --encoder oracle"
+                               if name == "rollout" else ""))
         p.add_argument("--color", default="rgb", choices=["rgb", "bgr"], help="channel order of the frames")
         p.add_argument("--threads", type=THREADS, default=0, help="torch threads (0: torch's default)")
         p.add_argument("--max-joint-step", type=NONNEGATIVE, default=0.0,

@@ -40,13 +40,37 @@ def test_ridge_reads_a_linear_code_back_and_not_noise():
         readback(code[:2], corners[:2], code[2:4], corners[2:4])
 
 
+def test_mlp_probe_reads_a_nonlinear_code_that_ridge_cannot():
+    from pbdcae_gen.motion.readback import mlp_readback
+    rng = np.random.default_rng(1)
+    corners = rng.uniform(-0.06, 0.06, (600, 2)) + [0.3, -0.2]
+    c = (corners - [0.3, -0.2]) / 0.06
+    code = np.column_stack([np.sin(3 * c[:, 0]) * np.cos(2 * c[:, 1]), c[:, 0] ** 2, c[:, 1] ** 2,
+                            np.tanh(4 * c[:, 0] * c[:, 1]), np.abs(c[:, 0]), np.abs(c[:, 1])])
+    code = code + rng.normal(0, 1e-3, code.shape)
+    lin = readback(code[:500], corners[:500], code[500:], corners[500:])
+    mlp = mlp_readback(code[:500], corners[:500], code[500:], corners[500:], max_steps=1500)
+    assert mlp["val_error_cm"] < 0.5 * lin["val_error_cm"]
+    noise = rng.normal(size=(600, 6))
+    bad = mlp_readback(noise[:500], corners[:500], noise[500:], corners[500:], max_steps=500)
+    assert bad["val_error_cm"] > 0.8 * bad["mean_baseline_cm"]
+
+
 def test_eval_readback_end_to_end(tmp_path):
-    synthesize(str(tmp_path / "demos.h5"), 9, seed=4, height=23, width=21, length=30, progress=False)
+    synthesize(str(tmp_path / "demos.h5"), 15, seed=4, height=23, width=21, length=20, progress=False)
     save_checkpoint(get_model("tiny"), str(tmp_path / "m.pt"))
     sets = corner_dataset(lambda f: f.reshape(len(f), -1)[:, :10].astype(float), str(tmp_path / "demos.h5"))
-    assert sets["train"][0].shape == (6, 10) and sets["val"][1].shape == (3, 2)
+    assert sets["train"][0].shape == (10, 10) and sets["val"][1].shape == (5, 2)
     rc, out, err = run("eval", "readback", "m.pt", "--data", "demos.h5", cwd=tmp_path)
     assert rc == 0, err
-    assert "6 train / 3 val episodes" in out and "mean-baseline" in out
+    assert "10 train / 5 val episodes" in out and "mean-baseline" in out
+    rc, out, err = run("eval", "readback", "m.pt", "--data", "demos.h5", "--probe", "both", "-o", "rb",
+                       cwd=tmp_path)
+    assert rc == 0, err
+    import json
+    res = json.loads((tmp_path / "rb" / "readback.json").read_text())["results"]
+    assert [r["probe"] for r in res] == ["ridge", "mlp"] and all(r["val_error_cm"] > 0 for r in res)
+    rc, _, err = run("eval", "readback", "m.pt", "--data", "demos.h5", "-o", "rb", cwd=tmp_path)
+    assert_clean_error(rc, err, "already exists")
     rc, _, err = run("eval", "readback", "m.pt", "--data", "demos.h5", "--frame", "500", cwd=tmp_path)
     assert_clean_error(rc, err, "--frame 500")

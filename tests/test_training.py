@@ -157,3 +157,43 @@ def test_binary_encoder_signs_move_in_a_short_training(tiny_demos, tmp_path):
     trained, _ = load_checkpoint(str(tmp_path / "r"))
     for a, b in zip(layers, [*trained.convs, *trained.fcs]):
         assert (torch.sign(a.weight) != torch.sign(b.weight)).any()
+
+
+def test_foreground_weighted_loss(tiny_demos, tmp_path):
+    """--foreground-weight: the mask is the towel and the arms (off the scene's static background),
+    a constant weight gives the plain MSE, the run resumes exactly and refuses other weights."""
+    import numpy as np
+    from pbdcae_gen.data.demofile import DemoFile
+    from pbdcae_gen.synth.scene import Demonstrator
+    from pbdcae_gen.vision.train import foreground_mask, reconstruction_loss, scene_backgrounds
+    with DemoFile(str(tiny_demos)) as d:
+        names = d.names("train")[:2]
+        frames = d.frames(names[0], slice(0, 3))
+        seed = int(d.attrs(names[0])["seed"])
+    bg = scene_backgrounds(str(tiny_demos), names, 23, 21)
+    assert np.array_equal(bg[0], np.asarray(Demonstrator(23, 21, seed).painter.background).transpose(2, 0, 1))
+    x = torch.from_numpy(frames).permute(0, 3, 1, 2).float()
+    fg = foreground_mask(x, torch.from_numpy(bg[:1]))
+    assert 0.02 < float(fg.mean()) < 0.5                       # the towel and the arms, not the table
+    assert float(foreground_mask(torch.from_numpy(bg[:1]).float(), torch.from_numpy(bg[:1])).sum()) == 0
+    # the towel's centre pixel is foreground
+    demo = Demonstrator(23, 21, seed)
+    px, _ = demo.camera.project(np.array([[*demo.towel.center, 0.0]]))
+    u, v = px[0]
+    assert fg[0, 0, int(round(v)), int(round(u))] == 1
+    recon = torch.rand_like(x) / 1.0
+    plain = reconstruction_loss(recon, x, None)
+    assert torch.allclose(reconstruction_loss(recon, x, torch.full_like(fg, 3.0)), plain)
+    heavy = reconstruction_loss(recon, x, 1 + 100 * fg)
+    only_fg = ((recon - x / 255) ** 2 * fg).sum() / (fg.sum() * 3)
+    assert abs(float(heavy - only_fg)) < abs(float(plain - only_fg))
+    # training with it: resumes exactly, and a resume with another weight is refused
+    train(_settings(tiny_demos, tmp_path / "whole", foreground_weight=9.0))
+    assert train(_settings(tiny_demos, tmp_path / "cut", foreground_weight=9.0, checkpoint_every=4),
+                 stop_after_steps=7) == {"stopped_at_step": 7}
+    train(_settings(tiny_demos, tmp_path / "cut", foreground_weight=9.0, resume=True, checkpoint_every=4))
+    assert _same(_weights(tmp_path / "whole"), _weights(tmp_path / "cut"))
+    with pytest.raises(PbdcaeError, match="foreground_weight"):
+        train(_settings(tiny_demos, tmp_path / "cut", foreground_weight=1.0, resume=True))
+    plain_run = train(_settings(tiny_demos, tmp_path / "plain"))
+    assert plain_run is not None and not _same(_weights(tmp_path / "whole"), _weights(tmp_path / "plain"))

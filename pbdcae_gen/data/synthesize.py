@@ -1,8 +1,9 @@
 """`pbdcae-gen data synth`: paper-shaped synthetic demonstrations into a demonstration file.
 
 Episode i uses seed (seed, i), so any episode can be regenerated alone; every
-third episode (i % 3 == 2) is validation, which gives the paper's 50 / 25
-split for 75 episodes.
+val_every-th episode (i % val_every == val_every - 1) is validation: the default 3
+gives the paper's 50 / 25 split for 75 episodes, a larger one keeps more scenes for
+training (issue 16's many-scene recipe: 425 episodes, --val-every 17, 400 / 25).
 """
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ def episode_seed(seed: int, index: int) -> int:
 
 
 def synthesize(path: str, episodes: int, seed: int, height: int = 142, width: int = 142,
-               length: int = NOMINAL_LENGTH, progress: bool = True, force: bool = True) -> dict:
+               length: int = NOMINAL_LENGTH, progress: bool = True, force: bool = True,
+               val_every: int = 3) -> dict:
     from tqdm import tqdm
     t0, frames, successes = time.time(), 0, 0
     with DemoWriter(path, height, width, force=force) as w:
@@ -28,7 +30,7 @@ def synthesize(path: str, episodes: int, seed: int, height: int = 142, width: in
             ep = synthesize_episode(height, width, s, length)
             w.add_episode(f"ep{i:04d}", ep["frames"], ep["joints"], ep["gripper"], rate_hz=RATE_HZ,
                           source="synthetic", robot="pbdcae-synth (Nextage-Open-like, 2x6 DoF)",
-                          split="val" if i % 3 == 2 else "train", seed=s, script_length=length,
+                          split="val" if i % val_every == val_every - 1 else "train", seed=s, script_length=length,
                           fold_success=bool(ep["towel"]["success"]),
                           fold_error_m=float(ep["towel"]["fold_error_m"]))
             frames += len(ep["frames"])

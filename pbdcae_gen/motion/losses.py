@@ -67,3 +67,11 @@ def multi_step_prediction(model: MotionLSTM, x0: torch.Tensor, steps: int) -> to
         y, state = model.step(y, state)
         out.append(y)
     return torch.stack(out, 1)
+
+
+def single_step_loss(model: MotionLSTM, x: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Teacher-forced single-step loss with separate targets (DAgger's visited states, motion/dagger.py):
+    x, target (B, T, D), target[:, k] the desired output for input x[:, k]; mean over valid steps of
+    |target - y|^2 / D, as Ls."""
+    y, _ = model.sequence(x)
+    return _masked_mean(((target - y) ** 2).mean(2), mask.to(x.dtype))

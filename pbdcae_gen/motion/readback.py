@@ -1,7 +1,11 @@
 """How well the towel corner the operator grasps can be read back from an encoder's features:
-a ridge regression from the features of an episode's first frame (the scene before the arm
-moves) to the corner's table position, fitted on the training episodes and measured on the
-validation ones, beside the baseline of always answering the training mean.
+a regression from the features of an episode's first frame (the scene before the arm moves)
+to the corner's table position, fitted on the training episodes and measured on the
+validation ones, beside the baseline of always answering the training mean.  Two probes:
+'ridge' (linear, alpha by leave-one-out) and 'mlp' (two hidden layers of 128 ReLU units, torch,
+early-stopped on a fifth of the training episodes): the corner is not a linear function of
+the image (towel and table colours change from scene to scene), so a linear probe alone
+cannot say whether the features keep it.
 
 Only synthetic episodes have a known corner: their `seed` attribute rebuilds the scene's
 parameters (synth/script.py: grasp_corner).  Issue 16 uses this to ask whether the features
@@ -50,6 +54,60 @@ def readback(train_x: np.ndarray, train_y: np.ndarray, val_x: np.ndarray, val_y:
             "mean_baseline_cm": 100 * float(base.mean()), "corner_spread_cm": 100 * float(spread.mean()),
             "alpha": alpha, "train_episodes": int(len(train_x)), "val_episodes": int(len(val_x)),
             "features": int(train_x.shape[1])}
+
+
+def mlp_readback(train_x: np.ndarray, train_y: np.ndarray, val_x: np.ndarray, val_y: np.ndarray,
+                 seed: int = 0, hidden: int = 128, max_steps: int = 3000) -> dict:
+    """Validation errors in cm of a small MLP from features to corner (seeded; full-batch Adam,
+    weight decay 1e-4, stopped at the best error on the held-out fifth of the training set)."""
+    import torch
+    if len(train_x) < 10 or len(val_x) < 1:
+        raise PbdcaeError(f"corner read-back (mlp): {len(train_x)} training and {len(val_x)} validation episodes, "
+                          f"expected at least 10 and 1")
+    rng = np.random.default_rng([seed, 0xB0])
+    order = rng.permutation(len(train_x))
+    hold, fit = order[: max(2, len(order) // 5)], order[max(2, len(order) // 5):]
+    mu, sd = train_x[fit].mean(axis=0), train_x[fit].std(axis=0) + 1e-6
+    ym = train_y[fit].mean(axis=0)
+    t = lambda a: torch.as_tensor(a, dtype=torch.float32)                              # noqa: E731
+    fx, fy = t((train_x[fit] - mu) / sd), t((train_y[fit] - ym) * 100)                # targets in cm
+    hx, hy = t((train_x[hold] - mu) / sd), t((train_y[hold] - ym) * 100)
+    vx = t((val_x - mu) / sd)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)         # matrices this small: more threads only contend (8x slower on 2 cores)
+    try:
+        return _fit_mlp(torch, fx, fy, hx, hy, vx, ym, train_x, train_y, val_x, val_y, seed, hidden, max_steps)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit_mlp(torch, fx, fy, hx, hy, vx, ym, train_x, train_y, val_x, val_y, seed, hidden, max_steps) -> dict:
+    torch.manual_seed(seed)
+    net = torch.nn.Sequential(torch.nn.Linear(train_x.shape[1], hidden), torch.nn.ReLU(),
+                              torch.nn.Linear(hidden, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, 2))
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-4)
+    best, best_state, best_step = float("inf"), None, 0
+    for step in range(max_steps):
+        opt.zero_grad()
+        loss = ((net(fx) - fy) ** 2).sum(1).mean()
+        loss.backward()
+        opt.step()
+        if step % 25 == 0:
+            with torch.no_grad():
+                e = float(torch.linalg.norm(net(hx) - hy, dim=1).mean())
+            if e < best:
+                best, best_step = e, step
+                best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    net.load_state_dict(best_state)
+    with torch.no_grad():
+        pred = net(vx).numpy() / 100 + ym
+    err = np.hypot(*(pred - val_y).T)
+    base = np.hypot(*(train_y.mean(axis=0) - val_y).T)
+    spread = np.hypot(*(val_y - val_y.mean(axis=0)).T)
+    return {"val_error_cm": 100 * float(err.mean()), "val_error_cm_max": 100 * float(err.max()),
+            "mean_baseline_cm": 100 * float(base.mean()), "corner_spread_cm": 100 * float(spread.mean()),
+            "best_step": best_step, "held_out_error_cm": best, "train_episodes": int(len(train_x)),
+            "val_episodes": int(len(val_x)), "features": int(train_x.shape[1])}
 
 
 def corner_dataset(encode, data: str, frame: int = 0) -> dict[str, tuple[np.ndarray, np.ndarray]]:

@@ -27,17 +27,19 @@ from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
 from .features import extract, model_hash
+from . import oracle
 from .checkpoint import load_lstm, save_lstm
-from .losses import paper_losses
+from .losses import paper_losses, single_step_loss
 from .model import MotionLSTM, Normalizer, chrono_init_
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
 from ..common.runlog import EpochLog
 from ..common.training import RunSettings, check_common_settings, cleanup_failed_start, check_run_start, scheduled_lr, write_run_settings
 
-LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "val_joint_rmse_deg",
-              "lr", "epoch_s", "wall_s"]
+LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "loss_dagger",
+              "val_joint_rmse_deg", "lr", "epoch_s", "wall_s"]
 RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "alpha", "beta", "gamma", "seed",
-                     "hidden", "layers", "clip", "init", "joint_norm")
+                     "hidden", "layers", "clip", "init", "joint_norm", "init_from", "dagger", "dagger_rounds",
+                     "dagger_weight")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (motion.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (motion.model.Normalizer)
 
@@ -56,6 +58,10 @@ class LstmSettings(RunSettings):
     init: str = "chrono"
     joint_norm: str = "pooled"
     val_every: int = 10
+    init_from: str = ""              # start from this LSTM run's weights and normalization (same encoder)
+    dagger: str = ""                 # a DAgger folder (motion/dagger.py): its visits are trained on too
+    dagger_rounds: int = 0           # ... those of rounds 1..dagger_rounds
+    dagger_weight: float = 1.0       # weight of the single-step loss on the visits
 
 
 def visuomotor_sequences(features: dict, demos: DemoFile, names: list[str]) -> list[np.ndarray]:
@@ -87,15 +93,25 @@ def encoder_record(run: str, model, meta: dict) -> dict:
 
 
 def load_sequences(encoder_run: str, data: str, progress: bool = True):
-    """(encoder model, meta, {split: [(name, normalized-free sequence)]}, demos joints)."""
-    model, meta = load_checkpoint(encoder_run)
-    feats = extract(model, data, progress=progress)
-    with DemoFile(data) as demos:
-        split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
-                 for s in ("train", "val")}
+    """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
+    encoder_run 'oracle': the demonstrator's towel state in place of image features (motion/oracle.py)."""
+    if encoder_run == oracle.ORACLE:
+        with DemoFile(data) as demos:
+            feats = oracle.dataset_features(demos)
+            record = oracle.encoder_record(demos.height, demos.width)
+            split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
+                     for s in ("train", "val")}
+        nf = len(oracle.FEATURE_NAMES)
+    else:
+        model, meta = load_checkpoint(encoder_run)
+        feats = extract(model, data, progress=progress)
+        with DemoFile(data) as demos:
+            split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
+                     for s in ("train", "val")}
+        record, nf = encoder_record(encoder_run, model, meta), model.cfg.feature_size
     if not split["train"]:
         raise PbdcaeError(f"{data}: no training episodes")
-    return model, meta, split
+    return record, nf, split
 
 
 @torch.no_grad()
@@ -136,22 +152,39 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
         raise PbdcaeError(f"--init must be one of {INITS} (got {s.init!r}), "
                           f"--joint-norm one of {JOINT_NORMS} (got {s.joint_norm!r})")
     device = pick_device(s.device)
-    s.encoder = os.path.abspath(resolve_model_path(s.encoder))
+    if s.encoder != oracle.ORACLE:
+        s.encoder = os.path.abspath(resolve_model_path(s.encoder))
     ckpt = os.path.join(s.output, "lstm.pt")
     settings = asdict(s)
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
-    enc, enc_meta, split = load_sequences(s.encoder, s.data, s.progress)
-    nf = enc.cfg.feature_size
+    encoder, nf, split = load_sequences(s.encoder, s.data, s.progress)
     train_seqs = [x for _, x in split["train"]]
     val_seqs = [x for _, x in split["val"]] or train_seqs[:1]
     norm = Normalizer.fit(train_seqs, (joint_slice(nf),) if s.joint_norm == "pooled" else ())
     dims = {"features": nf, "joints": NUM_JOINTS, "gripper": NUM_GRIPPERS, "hidden": s.hidden, "layers": s.layers}
-    encoder = encoder_record(s.encoder, enc, enc_meta)
     torch.manual_seed(s.seed)
     model = MotionLSTM(nf + MOTOR_DIMS, s.hidden, s.layers)
-    if s.init == "chrono":
+    if s.init_from:
+        start, start_norm, start_payload = load_lstm(s.init_from)
+        if start_payload["encoder"].get("hash") != encoder["hash"]:
+            raise PbdcaeError(f"--init-from {s.init_from}: trained on another encoder (hash "
+                              f"{start_payload['encoder'].get('hash')}, {s.encoder} has {encoder['hash']})")
+        if (start.hidden, start.layers) != (s.hidden, s.layers):
+            raise PbdcaeError(f"--init-from {s.init_from}: {start.layers} layers of {start.hidden}, "
+                              f"expected {s.layers} of {s.hidden}")
+        model.load_state_dict(start.state_dict())
+        norm = start_norm                    # the start's normalization: its weights expect it
+    elif s.init == "chrono":
         chrono_init_(model, max(3, max(len(x) for x in train_seqs)))     # 3: the smallest t_max it takes
     model = model.to(device)
+    visits = []
+    if s.dagger:
+        from .dagger import dagger_targets, load_visits, visit_files
+        if s.dagger_rounds < 1 or not s.dagger_weight > 0:
+            raise PbdcaeError(f"--dagger: needs dagger_rounds >= 1 and dagger_weight > 0 (got {s.dagger_rounds}, "
+                              f"{s.dagger_weight})")
+        visits = [(norm.encode(x[:-1]), norm.encode(dagger_targets(x, y, nf)))
+                  for x, y in load_visits(visit_files(s.dagger, s.dagger_rounds), nf)]
     opt = torch.optim.Adam(model.parameters(), lr=s.lr)
     state = {"epoch": 0, "global_step": 0, "wall_s": 0.0}
     if s.resume:
@@ -181,19 +214,31 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
         epoch = state["epoch"]
         te = time.time()
         order = np.random.default_rng([s.seed, epoch, 0x157]).permutation(len(z_train))
-        sums = np.zeros(4)
+        sums = np.zeros(5)
         nb = 0
+        v_order = np.random.default_rng([s.seed, epoch, 0xDA6]).permutation(len(visits)) if visits else []
+        v_next = 0
         model.train()
         for i in range(0, len(order), s.batch_size):
             x, mask = pad_batch([z_train[k] for k in order[i:i + s.batch_size]])
             for group in opt.param_groups:
                 group["lr"] = lr_at(state["global_step"])
             losses = paper_losses(model, x.to(device), mask.to(device), (s.alpha, s.beta, s.gamma))
+            total = losses.total
+            loss_d = torch.zeros(())
+            if visits:
+                # one batch of visited states with the expert's commands as targets (single step)
+                pick = [v_order[(v_next + k) % len(visits)] for k in range(min(s.batch_size, len(visits)))]
+                v_next += len(pick)
+                vx, vmask = pad_batch([visits[k][0] for k in pick])
+                vy, _ = pad_batch([visits[k][1] for k in pick])
+                loss_d = single_step_loss(model, vx.to(device), vy.to(device), vmask.to(device))
+                total = total + s.dagger_weight * loss_d
             opt.zero_grad(set_to_none=True)
-            losses.total.backward()
+            total.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), s.clip)
             opt.step()
-            vals = [losses.total.item(), losses.multi.item(), losses.single.item(), losses.state.item()]
+            vals = [total.item(), losses.multi.item(), losses.single.item(), losses.state.item(), loss_d.item()]
             if not all(math.isfinite(v) for v in vals):
                 raise PbdcaeError(f"LSTM training diverged at step {state['global_step']}: losses {vals}")
             sums += vals
@@ -211,6 +256,7 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
         m = sums / max(nb, 1)
         row = {"epoch": state["epoch"], "global_step": state["global_step"], "loss": round(m[0], 6),
                "loss_multi": round(m[1], 6), "loss_single": round(m[2], 6), "loss_state": round(m[3], 6),
+               "loss_dagger": round(m[4], 6) if visits else "",
                "val_joint_rmse_deg": "" if math.isnan(val) else round(val, 4),
                "lr": lr_at(state["global_step"]),
                "epoch_s": round(time.time() - te, 3), "wall_s": round(state["wall_s"], 1)}

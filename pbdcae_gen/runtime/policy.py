@@ -10,7 +10,8 @@ Encoder backends: 'torch' (the float reference: torch model in eval mode),
 'golden' (numpy bit-exact model), 'cpu' (the bit-packed C++ encoder,
 runtime/cpu_encoder.py, bit-exact and the fastest), 'csim' (the generated HLS C++
 compiled with g++), 'fpga' (the encoder IP on the board through PYNQ, runtime/board/fpga.py:
-a policy folder whose project holds bitstream/pbdcae.bit and .hwh).  Binary
+a policy folder whose project holds bitstream/pbdcae.bit and .hwh), 'oracle' (no image:
+the demonstrator's towel state, motion/oracle.py; rollouts of `--encoder oracle` LSTMs).  Binary
 encoders give integers, turned into features by the host affine; the fp
 variant only runs on 'torch'.  The LSTM step is the numpy runtime
 (golden/lstm.py) that the board's ARM runs, on the arrays `export` writes.
@@ -29,7 +30,7 @@ from ..common.errors import PbdcaeError
 from ..data.preprocess import to_model_input
 from ..robot import GRIPPER_NAME, JOINT_NAMES, gripper_index, joint_slice
 
-BACKENDS = ("torch", "golden", "cpu", "csim", "fpga")
+BACKENDS = ("torch", "golden", "cpu", "csim", "fpga", "oracle")
 
 
 def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
@@ -91,6 +92,13 @@ class Policy:
             raise PbdcaeError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
         r = open_lstm_run(run)
         lstm = LstmRuntime(r.host_arrays(), f"{run}: lstm")
+        if r.encoder is None or backend == "oracle":
+            if r.encoder is not None or backend != "oracle":
+                raise PbdcaeError(f"{run}: --backend oracle runs exactly the LSTMs trained with --encoder oracle "
+                                  f"(this one was trained on {'image features' if r.encoder is not None else 'the oracle'})")
+            from ..motion.oracle import OracleFeatures
+            rec = r.payload["encoder"]
+            return cls(lstm, OracleFeatures(), (int(rec["height"]), int(rec["width"])), color, backend)
         fn = make_encoder(backend, r.encoder, project)
         return cls(lstm, fn, (r.encoder.cfg.height, r.encoder.cfg.width), color, backend)
 
@@ -126,6 +134,11 @@ class Policy:
         return cls(lstm, fn, (h, w), color, backend)
 
     # ---------------------------------------------------------------- run
+    def bind_scene(self, demo) -> None:
+        """Called by the rollout with each new demonstrator scene (the oracle encoder reads its towel)."""
+        if hasattr(self.encode, "bind"):
+            self.encode.bind(demo)
+
     def reset(self) -> None:
         self.lstm.reset()
         if self.gripper_rule is not None:
@@ -151,6 +164,7 @@ class Policy:
         feats = self.encode(x_in)
         t2 = time.perf_counter()
         x = np.concatenate([feats.astype(np.float32), j, np.float32([gripper])])
+        self.last_input = x                  # the visited state, for DAgger (motion/dagger.py)
         y = self.lstm.step(x)
         t3 = time.perf_counter()
         self.timing["preprocess"] += t1 - t0

@@ -38,6 +38,8 @@ def rollout(policy, episodes: int, seed: int, steps: int, height: int = 142, wid
     for i in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress):
         demo = Demonstrator(height, width, rollout_seed(seed, i))
         frame = demo.reset()
+        if hasattr(policy, "bind_scene"):
+            policy.bind_scene(demo)
         policy.reset()
         kept = [frame]
         for _ in range(steps):

@@ -2,7 +2,9 @@
 FP and FB variants, same recipe).
 
 Recipe: loss = mean squared error between the decoder's sigmoid output and the
-frame scaled to [0, 1]; Adam (lr 1e-3 by default; --lr-schedule cosine decays it
+frame scaled to [0, 1] (with --foreground-weight K, issue 16's "features that keep the
+corner": pixels off the scene's static background, the towel and the arms, weigh 1 + K in
+a weighted mean; synthetic data only, the background is rebuilt from each scene's seed); Adam (lr 1e-3 by default; --lr-schedule cosine decays it
 per step to --lr-min over the run's epochs); latent weights of binarized
 layers clipped to [-1, 1] after each step; batch 32.  An epoch is the training
 split (or --frames-per-epoch frames of it) in an order fixed by (seed, epoch).
@@ -35,7 +37,41 @@ from ..common.training import RunSettings, check_common_settings, cleanup_failed
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
-RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from")
+RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from",
+                     "foreground_weight")
+FOREGROUND_LEVELS = 20     # grey levels off the background that make a pixel foreground (sensor noise sigma <= 5)
+
+
+def scene_backgrounds(data: str, names: list[str], height: int, width: int) -> np.ndarray:
+    """uint8 (E, 3, H, W): the static view (table, floor, light; no towel, arms or noise) of every
+    episode's scene, rebuilt from its seed.  Synthetic episodes only."""
+    from ..data.demofile import DemoFile
+    from ..synth.scene import Demonstrator
+    out = np.empty((len(names), 3, height, width), np.uint8)
+    with DemoFile(data) as demos:
+        for i, n in enumerate(names):
+            a = demos.attrs(n)
+            if a.get("source") != "synthetic" or "seed" not in a:
+                raise PbdcaeError(f"{data}: episode {n} is not a synthetic one with a 'seed' attribute; "
+                                  f"--foreground-weight needs the scene's static background")
+            bg = np.asarray(Demonstrator(height, width, int(a["seed"])).painter.background, np.uint8)
+            out[i] = bg.transpose(2, 0, 1)
+    return out
+
+
+def foreground_mask(x: torch.Tensor, background: torch.Tensor) -> torch.Tensor:
+    """(B, 1, H, W) float 1 where a frame (B, 3, H, W, 0..255) differs from its scene's static background
+    by more than FOREGROUND_LEVELS in some channel: the towel and the arms."""
+    return ((x - background.float()).abs().amax(dim=1, keepdim=True) > FOREGROUND_LEVELS).float()
+
+
+def reconstruction_loss(recon: torch.Tensor, x: torch.Tensor, weight: torch.Tensor | None) -> torch.Tensor:
+    """The paper's MSE on [0, 1] frames; with a weight map (B, 1, H, W), the weighted mean
+    sum(w (r - x)^2) / sum(w), which is the plain MSE when w is constant."""
+    if weight is None:
+        return F.mse_loss(recon, x / 255.0)
+    sq = (recon - x / 255.0) ** 2
+    return (sq * weight).sum() / (weight.sum() * x.shape[1])
 
 
 @dataclass(kw_only=True)
@@ -50,6 +86,7 @@ class TrainSettings(RunSettings):
     workers: int = 0
     init_from: str = ""              # start from this checkpoint's weights (a fine-tune); optimizer fresh
     world_size: int = 1
+    foreground_weight: float = 0.0   # > 0: pixels off the scene's static background weigh 1 + this (foreground_mask)
 
 
 def epoch_order(seed: int, epoch: int, n: int, frames_per_epoch: int) -> np.ndarray:
@@ -94,7 +131,12 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
     settings = asdict(s)
     check_run_start(s, ckpt_path, settings, RESUME_MUST_MATCH)
 
+    if not (s.foreground_weight >= 0 and math.isfinite(s.foreground_weight)):
+        raise PbdcaeError(f"--foreground-weight {s.foreground_weight}: expected a finite number >= 0")
     train_set = FrameDataset(s.data, "train", cfg.height, cfg.width)
+    backgrounds = None
+    if s.foreground_weight > 0:
+        backgrounds = torch.from_numpy(scene_backgrounds(s.data, train_set.names, cfg.height, cfg.width))
     val_set = FrameDataset(s.data, "val", cfg.height, cfg.width, max_frames=s.val_frames)
     if len(train_set) // d.world < 2:
         raise PbdcaeError(f"{s.data}: only {len(train_set)} training frame(s)")
@@ -159,13 +201,17 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
         frames_epoch = 0
         bar = tqdm(loader, total=len(batches) - start, desc=f"{s.variant} epoch {epoch + 1}/{s.epochs}",
                    unit="batch", disable=not (s.progress and d.main), leave=False)
-        for frames in bar:
+        for frames, idx in zip(bar, batches[start:]):
             x = frames.to(d.device, non_blocking=True).permute(0, 3, 1, 2).float()
             lr = step_lr(s, state["global_step"], total_steps)
             for group in opt.param_groups:
                 group["lr"] = lr
             recon, _ = net(x)
-            loss = F.mse_loss(recon, x / 255.0)
+            weight = None
+            if backgrounds is not None:
+                bg = backgrounds[torch.from_numpy(train_set.index[np.asarray(idx), 0])].to(d.device)
+                weight = 1.0 + s.foreground_weight * foreground_mask(x, bg)
+            loss = reconstruction_loss(recon, x, weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

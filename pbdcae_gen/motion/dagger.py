@@ -1,0 +1,234 @@
+"""DAgger for the motion generator (issue 16): roll the policy out, label the states it visits
+with the scripted operator (synth/expert.py), retrain on the demonstrations plus every visit.
+
+    pbdcae-gen train dagger --policy RUN0 --data demos.h5 -o DIR --rounds 3 --episodes 40
+
+Round r (1..rounds) rolls the policy of round r-1 (round 0: --policy) out on `episodes` new
+scenes (seeds (seed, r, i, 0xDA66), apart from `data synth`'s and from `rollout`'s), records per
+step the LSTM input it saw (features, joint and gripper readings) and the expert's command from
+that state, and trains the policy of round r on the demonstration file and the visits of
+rounds 1..r (train lstm --dagger DIR --init-from the previous round: the same encoder and
+normalization, its weights as the start).  The executed command is the policy's, or the
+expert's with probability --expert-mix per step (DAgger's beta; 0 by default, pure on-policy).
+
+The folder:
+    DIR/dagger.json                 settings, and per finished round its rollout success
+    DIR/round_RR/visits.npz         x_EEEE (T, D) visited inputs, y_EEEE (T, 13) expert commands,
+                                    info (JSON: seeds, successes, the policy rolled out)
+    DIR/round_RR/lstm/              the `train lstm` run of round RR (the last one is the result)
+--resume continues where it stopped: a round whose visits exist is not rolled out again, and a
+round's unfinished training resumes from its checkpoint.  Every file is written atomically.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..common.atomic import atomic_path, write_json_atomic
+from ..common.errors import PbdcaeError
+
+DAGGER_FORMAT = "pbdcae-dagger"
+VISITS = "visits.npz"
+SEED_TAG = 0xDA66
+
+
+def dagger_seed(seed: int, round_: int, i: int) -> int:
+    return int(np.random.SeedSequence([seed, round_, i, SEED_TAG]).generate_state(1)[0])
+
+
+def round_dir(root: str, r: int) -> str:
+    return os.path.join(root, f"round_{r:02d}")
+
+
+def collect(policy, seeds: list[int], steps: int, expert_mix: float = 0.0, mix_seed: int = 0,
+            progress: bool = True) -> tuple[dict, list[dict]]:
+    """Roll `policy` out on the scenes of `seeds`; (arrays for visits.npz, per-episode results)."""
+    from tqdm import tqdm
+    from ..synth.expert import ScriptedExpert
+    from ..synth.scene import Demonstrator
+    arrays, results = {}, []
+    rng = np.random.default_rng([mix_seed, SEED_TAG])
+    for i, seed in enumerate(tqdm(seeds, desc="dagger rollout", unit="ep", disable=not progress)):
+        demo = Demonstrator(policy.height, policy.width, seed)
+        expert = ScriptedExpert(seed)
+        frame = demo.reset()
+        policy.bind_scene(demo)
+        policy.reset()
+        xs, ys = [], []
+        for _ in range(steps):
+            cmd, grip = policy.step(frame, demo.joints, demo.gripper)
+            label, label_grip = expert.label(demo.joints, demo.gripper, demo.towel)
+            xs.append(policy.last_input.copy())
+            ys.append(np.concatenate([label, np.float32([label_grip])]))
+            if expert_mix > 0 and rng.random() < expert_mix:
+                cmd, grip = label, label_grip
+            frame = demo.step(cmd, float(np.clip(grip, 0.0, 1.0)))
+        arrays[f"x_{i:04d}"] = np.asarray(xs, np.float32)
+        arrays[f"y_{i:04d}"] = np.asarray(ys, np.float32)
+        s = demo.towel.state()
+        results.append({"episode": i, "seed": int(seed), "success": bool(s["success"]),
+                        "grasped_corner": s["corner"] >= 0})
+    return arrays, results
+
+
+def load_visits(paths: list[str], features: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """[(x (T, D), y (T, 13))] of every episode in the visits files, checked for shape."""
+    out = []
+    for p in paths:
+        try:
+            z = np.load(p, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise PbdcaeError(f"{p}: not a readable visits file ({exc})") from None
+        with z:
+            names = sorted(k for k in z.files if k.startswith("x_"))
+            for n in names:
+                y_name = "y_" + n[2:]
+                if y_name not in z.files:
+                    raise PbdcaeError(f"{p}: {n} has no {y_name}")
+                x, y = z[n], z[y_name]
+                if x.ndim != 2 or x.shape[1] != features + 13 or y.shape != (len(x), 13) or len(x) < 2:
+                    raise PbdcaeError(f"{p}: {n}/{y_name} have shapes {x.shape}/{y.shape}, expected (T, "
+                                      f"{features + 13}) and (T, 13) with T >= 2")
+                if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+                    raise PbdcaeError(f"{p}: {n}/{y_name} hold NaN/inf")
+                out.append((x.astype(np.float32), y.astype(np.float32)))
+    return out
+
+
+def visit_files(root: str, upto: int) -> list[str]:
+    """The visits files of rounds 1..upto of the DAgger folder `root`."""
+    files = [os.path.join(round_dir(root, r), VISITS) for r in range(1, upto + 1)]
+    missing = [f for f in files if not os.path.isfile(f)]
+    if missing:
+        raise PbdcaeError(f"{root}: {missing[0]} missing (an unfinished DAgger folder: --resume it)")
+    return files
+
+
+def dagger_targets(x: np.ndarray, y: np.ndarray, features: int) -> np.ndarray:
+    """Single-step targets of a visited sequence: for the input at t, the next visited features
+    and the expert's motor command from state t.  (T-1, D)."""
+    return np.concatenate([x[1:, :features], y[:-1]], axis=1)
+
+
+@dataclass(kw_only=True)
+class DaggerSettings:
+    policy: str                  # the round-0 `train lstm` run
+    data: str                    # its demonstration file (aggregated in every round)
+    output: str
+    rounds: int = 3
+    episodes: int = 40           # rollouts per round
+    steps: int = 480
+    epochs: int = 20             # training epochs per round (over the demonstration batches)
+    batch_size: int = 16
+    lr: float = 5e-4
+    lr_min: float = 1e-5
+    dagger_weight: float = 1.0
+    expert_mix: float = 0.0
+    backend: str = "cpu"
+    gripper_rule: str = "raw"
+    seed: int = 0
+    threads: int = 0
+    resume: bool = False
+    force: bool = False
+    progress: bool = True
+
+
+RESUME_MUST_MATCH = ("policy", "data", "episodes", "steps", "epochs", "batch_size", "lr", "lr_min", "dagger_weight",
+                     "expert_mix", "backend", "gripper_rule", "seed")
+
+
+def _make_policy(run: str, s: DaggerSettings):
+    from ..runtime.policy import Policy
+    pol = Policy.from_run(run, backend=s.backend)
+    if s.gripper_rule == "hysteresis":
+        from ..runtime.gripper import GripperLatch
+        pol.gripper_rule = GripperLatch()
+    return pol
+
+
+def run_dagger(s: DaggerSettings) -> dict:
+    from .train import LstmSettings, train_lstm
+    from ..runtime.gripper import RULES
+    if s.rounds < 1 or s.episodes < 1 or s.steps < 2 or s.epochs < 1:
+        raise PbdcaeError("--rounds, --episodes and --epochs must be >= 1 and --steps >= 2")
+    if not 0.0 <= s.expert_mix <= 1.0:
+        raise PbdcaeError(f"--expert-mix {s.expert_mix}: expected a probability in [0, 1]")
+    if s.gripper_rule not in RULES:
+        raise PbdcaeError(f"--gripper-rule {s.gripper_rule!r}: expected one of {', '.join(RULES)}")
+    s.policy, s.data = os.path.abspath(s.policy), os.path.abspath(s.data)
+    state_path = os.path.join(s.output, "dagger.json")
+    settings = {k: v for k, v in asdict(s).items() if k not in ("output", "resume", "force", "progress", "rounds",
+                                                                 "threads")}
+    if os.path.exists(state_path):
+        with open(state_path) as f:
+            state = json.load(f)
+        if not s.resume and not s.force:
+            raise PbdcaeError(f"{state_path}: already exists (use --resume to continue or --force to restart)")
+        if s.resume:
+            old = state.get("settings", {})
+            diff = [k for k in RESUME_MUST_MATCH if old.get(k) != settings.get(k)]
+            if diff:
+                raise PbdcaeError(f"{state_path}: --resume with other settings ({', '.join(diff)}: "
+                                  f"{old.get(diff[0])!r} recorded, {settings.get(diff[0])!r} given)")
+        else:
+            import shutil
+            shutil.rmtree(s.output)
+            state = None
+    else:
+        if s.resume:
+            raise PbdcaeError(f"{state_path}: nothing to resume")
+        state = None
+    if state is None:
+        state = {"format": DAGGER_FORMAT, "version": 1, "settings": settings, "rounds": []}
+        os.makedirs(s.output, exist_ok=True)
+        write_json_atomic(state_path, state)
+    previous = s.policy
+    for r in range(1, s.rounds + 1):
+        rd = round_dir(s.output, r)
+        lstm_dir = os.path.join(rd, "lstm")
+        visits = os.path.join(rd, VISITS)
+        done = [x for x in state["rounds"] if x["round"] == r]
+        if not os.path.isfile(visits):
+            pol = _make_policy(previous, s)
+            seeds = [dagger_seed(s.seed, r, i) for i in range(s.episodes)]
+            arrays, results = collect(pol, seeds, s.steps, s.expert_mix, mix_seed=s.seed * 1000 + r,
+                                      progress=s.progress)
+            info = {"round": r, "policy": previous, "seeds": seeds, "steps": s.steps,
+                    "successes": sum(x["success"] for x in results), "results": results}
+            arrays["info"] = np.array(json.dumps(info))
+            os.makedirs(rd, exist_ok=True)
+            with atomic_path(visits, prefix=".visits-", suffix=".npz") as tmp:
+                np.savez(tmp, **arrays)
+            done = []
+        if not done:
+            with np.load(visits, allow_pickle=False) as z:
+                info = json.loads(str(z["info"]))
+            state["rounds"] = [x for x in state["rounds"] if x["round"] != r] + [
+                {"round": r, "rolled_out": info["policy"], "episodes": len(info["seeds"]),
+                 "successes": info["successes"], "success_rate": info["successes"] / len(info["seeds"]),
+                 "trained": False}]
+            write_json_atomic(state_path, state)
+        entry = [x for x in state["rounds"] if x["round"] == r][0]
+        if not entry["trained"]:
+            ls = LstmSettings(encoder=_encoder_of(previous), data=s.data, output=lstm_dir, epochs=s.epochs,
+                              batch_size=s.batch_size, lr=s.lr, lr_schedule="cosine", lr_min=s.lr_min,
+                              seed=s.seed + r, threads=s.threads, progress=s.progress,
+                              dagger=s.output, dagger_rounds=r, dagger_weight=s.dagger_weight,
+                              init_from=previous,
+                              resume=os.path.isfile(os.path.join(lstm_dir, "lstm.pt")))
+            train_lstm(ls)
+            entry["trained"] = True
+            write_json_atomic(state_path, state)
+        previous = lstm_dir
+    state["result"] = previous
+    write_json_atomic(state_path, state)
+    return state
+
+
+def _encoder_of(run: str) -> str:
+    from .checkpoint import load_lstm
+    _, _, payload = load_lstm(run)
+    return payload["encoder"]["run"]

@@ -1,0 +1,99 @@
+"""The oracle: the towel state the demonstrator knows, in place of the 64 image features.
+
+Issue 16 asks where the closed loop loses its precision.  An LSTM trained and run on these
+few numbers instead of the encoder's features answers it: if the oracle folds, the image
+features are the bottleneck; if it does not, the motion model or its training is.  It is a
+diagnostic of the synthetic demonstrator only (a real robot has no such state) and has no
+hardware path: `train lstm --encoder oracle`, then `rollout --backend oracle`.
+
+The features, per step, after that step's command (what the frame of that step shows):
+    corner_x, corner_y, corner_z   the corner the operator folds (synth/script.py:
+                                   grasp_corner_index), where it is now (m; it moves while held)
+    target_x, target_y             the diagonally opposite corner, where it must go (m)
+    grasped                        1 while the fingers hold the towel, else 0
+    fold                           the flap angle phi / 180 deg (0 flat .. 1 folded)
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..common.errors import PbdcaeError
+
+ORACLE = "oracle"                   # the --encoder / --backend value, and the encoder record's variant
+ORACLE_VERSION = "oracle-v1"        # the encoder record's hash: changes when the features change
+FEATURE_NAMES = ("corner_x", "corner_y", "corner_z", "target_x", "target_y", "grasped", "fold")
+
+
+def towel_features(towel, corner: int) -> np.ndarray:
+    """The oracle's features (float32, FEATURE_NAMES) of `towel` whose corner `corner` is folded."""
+    rest = towel.corners()
+    if towel.corner == corner and (towel.grasped or towel.phi > 0):
+        pos = np.asarray(towel.corner_pos, np.float64)
+    else:
+        pos = np.array([*rest[corner], 0.0])
+    target = rest[(corner + 2) % 4]
+    return np.array([pos[0], pos[1], pos[2], target[0], target[1], float(towel.grasped),
+                     towel.phi / np.pi], np.float32)
+
+
+def scene_towel(seed: int):
+    """The towel of the scene of `seed` at rest, as the demonstrator builds it."""
+    from ..synth.scene import SCENE_RNG_TAG, SceneParams
+    from ..synth.towel import Towel
+    p = SceneParams.random(np.random.default_rng([seed, SCENE_RNG_TAG]))
+    return Towel(np.array(p.towel_center), p.towel_yaw, p.towel_size)
+
+
+def episode_features(seed: int, joints: np.ndarray, gripper: np.ndarray) -> np.ndarray:
+    """(T, 7) oracle features of a recorded synthetic episode: its commands replayed through the
+    scene's towel (no rendering), as Demonstrator.step applies them."""
+    from ..synth.kinematics import both_arms
+    from ..synth.script import grasp_corner_index
+    towel = scene_towel(seed)
+    corner = grasp_corner_index(towel.corners())
+    out = np.empty((len(joints), len(FEATURE_NAMES)), np.float32)
+    was_closed = False
+    for t, (j, g) in enumerate(zip(np.asarray(joints, np.float64), np.asarray(gripper, np.float64).reshape(-1))):
+        closed = float(np.clip(g, 0.0, 1.0)) >= 0.5
+        towel.update(both_arms(j)["r"]["tip"], closed, was_closed)
+        was_closed = closed
+        out[t] = towel_features(towel, corner)
+    return out
+
+
+def dataset_features(demos) -> dict[str, np.ndarray]:
+    """{episode: (T, 7)} for every episode of an open demonstration file (synthetic ones only)."""
+    out = {}
+    for name in demos.names():
+        attrs = demos.attrs(name)
+        if attrs.get("source") != "synthetic" or "seed" not in attrs:
+            raise PbdcaeError(f"{demos.path}: episode {name} is not a synthetic one with a 'seed' attribute "
+                              f"(the oracle needs the demonstrator's scenes)")
+        out[name] = episode_features(int(attrs["seed"]), demos.joints[name], demos.gripper[name])
+    return out
+
+
+def encoder_record(height: int, width: int) -> dict:
+    """The LSTM checkpoint's encoder record for the oracle (no weights; identity host affine)."""
+    import torch
+    n = len(FEATURE_NAMES)
+    return {"run": ORACLE, "variant": ORACLE, "preset": "", "hash": ORACLE_VERSION, "height": int(height),
+            "width": int(width), "features": n, "affine_scale": torch.ones(n), "affine_shift": torch.zeros(n)}
+
+
+class OracleFeatures:
+    """The Policy's 'oracle' encoder: ignores the frame, reads the bound demonstrator's towel."""
+
+    def __init__(self):
+        self.demo, self.corner = None, None
+
+    def bind(self, demo) -> None:
+        from ..synth.script import grasp_corner_index
+        self.demo = demo
+        self.corner = grasp_corner_index(demo.towel.corners())
+
+    def __call__(self, frame) -> np.ndarray:
+        if self.demo is None:
+            raise PbdcaeError("--backend oracle: the oracle reads the demonstrator's towel; it runs only in "
+                              "`rollout` (closed loop in the synthetic demonstrator), not on recorded frames")
+        return towel_features(self.demo.towel, self.corner)

@@ -1,0 +1,205 @@
+"""Named recipes: the whole study as one command, `pbdcae-gen recipe run NAME -o DIR`.
+
+    pbdcae-gen recipe show beyond-paper          # the commands it runs, in order
+    pbdcae-gen recipe run beyond-paper -o study  # runs them; --resume continues after a stop
+
+'paper' is the reproduction of docs/reproduction.md: the paper's 50 training scenes, its
+losses and LSTM, the raw gripper command.  'beyond-paper' is issue 16's improvement, each
+change measured there: 400 training scenes instead of 50 (diversity at a fixed frame budget),
+the encoder fine-tuned on them, the LSTM trained on them, then DAgger rounds with the
+scripted operator as the expert.  Both end with the same closed-loop test (50 new scenes)
+and the paper's open-loop test on the 75-scene set's validation episodes.
+
+A recipe is a list of steps, each one pbdcae-gen command run in this process; DIR/recipe.json
+records the finished ones.  --resume skips those and gives the interrupted training step its
+own --resume (its checkpoint continues exactly); any other interrupted step is redone with
+--force.  The scale 'ci' runs the same steps on the tiny preset with a few short episodes
+(the test suite runs it); 'full' is the documented budget.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shlex
+from dataclasses import dataclass
+
+from ..common.atomic import write_json_atomic
+from ..common.errors import PbdcaeError
+
+RECIPE_FORMAT = "pbdcae-recipe"
+
+
+@dataclass(frozen=True)
+class Step:
+    name: str
+    argv: str            # pbdcae-gen arguments; {d} is the recipe folder, other {keys} come from the scale
+    done_file: str       # relative to the folder: exists once the step has finished
+    resumable: bool = False   # a training step: an interrupted one continues with --resume
+
+
+# budgets: 'full' is what docs/reproduction.md reports, 'ci' a few seconds per step
+SCALES = {
+    "full": dict(preset="paper", episodes=75, length=440, many=425, many_val=17,
+                 dcae_epochs=1, dcae_frames=4000, tune_epochs=2, tune_frames=6000, dcae_batch=16,
+                 paper_dcae_epochs=3, paper_dcae_frames=8000,
+                 lstm_epochs=100, lstm_batch=8, many_lstm_epochs=40, many_lstm_batch=32,
+                 rounds=2, dagger_episodes=50, dagger_epochs=10, roll_episodes=50, steps=480, threads=1),
+    "ci": dict(preset="tiny", episodes=6, length=40, many=9, many_val=3,
+               dcae_epochs=1, dcae_frames=64, tune_epochs=1, tune_frames=64, dcae_batch=16,
+               paper_dcae_epochs=1, paper_dcae_frames=64,
+               lstm_epochs=2, lstm_batch=2, many_lstm_epochs=2, many_lstm_batch=4,
+               rounds=1, dagger_episodes=2, dagger_epochs=1, roll_episodes=2, steps=30, threads=1),
+}
+
+_DCAE = ("train dcae --variant {v} --preset {preset} --batch-size {dcae_batch} --lr-schedule cosine --lr-min 1e-5 "
+         "--threads {threads} --quiet")
+_LSTM = "train lstm --lr 2e-3 --lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet"
+_ROLL = "rollout --episodes {roll_episodes} --steps {steps} --threads {threads} --quiet"
+
+
+def _paper(variants) -> list[Step]:
+    steps = [Step("data", "data synth -o {d}/demos.h5 --episodes {episodes} --length {length} --seed 0 "
+                          "--preset {preset} --quiet", "demos.h5")]
+    for v in variants:
+        steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/demos.h5 -o {d}/runs/" + v
+                          + " --epochs {paper_dcae_epochs} --frames-per-epoch {paper_dcae_frames}",
+                          f"runs/{v}/model.pt", resumable=True))
+        steps.append(Step(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{v} --data {{d}}/demos.h5 -o {{d}}/runs/{v}-lstm"
+                          " --epochs {lstm_epochs} --batch-size {lstm_batch}", f"runs/{v}-lstm/lstm.pt",
+                          resumable=True))
+    for v in variants:
+        steps.append(Step(f"rollout-{v}", _ROLL + f" --policy {{d}}/runs/{v}-lstm --backend {_backend(v)} "
+                          f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json"))
+    steps += _oracle("demos.h5", "{lstm_epochs}", "{lstm_batch}")
+    steps.append(Step("eval-lstm", "eval lstm " + " ".join(f"{{d}}/runs/{v}-lstm" for v in variants)
+                      + " --data {d}/demos.h5 -o {d}/eval-lstm --quiet", "eval-lstm/lstm.json"))
+    return steps
+
+
+def _oracle(data: str, epochs: str, batch: str) -> list[Step]:
+    """The diagnostic of issue 16: the same LSTM on the demonstrator's towel state (motion/oracle.py)."""
+    return [Step("lstm-oracle", _LSTM + f" --encoder oracle --data {{d}}/{data} -o {{d}}/runs/oracle-lstm "
+                 f"--epochs {epochs} --batch-size {batch}", "runs/oracle-lstm/lstm.pt", resumable=True),
+            Step("rollout-oracle", _ROLL + " --policy {d}/runs/oracle-lstm --backend oracle -o {d}/rollouts/oracle",
+                 "rollouts/oracle/rollouts.json")]
+
+
+def _beyond(variants) -> list[Step]:
+    steps = [Step("data", "data synth -o {d}/demos.h5 --episodes {episodes} --length {length} --seed 0 "
+                          "--preset {preset} --quiet", "demos.h5"),
+             Step("data-many", "data synth -o {d}/many.h5 --episodes {many} --val-every {many_val} "
+                               "--length {length} --seed 1 --preset {preset} --quiet", "many.h5")]
+    for v in variants:
+        steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/demos.h5 -o {d}/runs/" + v
+                          + " --epochs {dcae_epochs} --frames-per-epoch {dcae_frames}", f"runs/{v}/model.pt",
+                          resumable=True))
+        steps.append(Step(f"dcae-many-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/many.h5 -o {d}/runs/"
+                          + v + "-many --init-from {d}/runs/" + v
+                          + " --epochs {tune_epochs} --frames-per-epoch {tune_frames}", f"runs/{v}-many/model.pt",
+                          resumable=True))
+        steps.append(Step(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{v}-many --data {{d}}/many.h5 "
+                          f"-o {{d}}/runs/{v}-many-lstm --epochs {{many_lstm_epochs}} --batch-size {{many_lstm_batch}}"
+                          " --val-every 5", f"runs/{v}-many-lstm/lstm.pt", resumable=True))
+        steps.append(Step(f"dagger-{v}", f"train dagger --policy {{d}}/runs/{v}-many-lstm --data {{d}}/many.h5 "
+                          f"-o {{d}}/dagger/{v} --rounds {{rounds}} --episodes {{dagger_episodes}} "
+                          f"--epochs {{dagger_epochs}} --batch-size {{many_lstm_batch}} --backend {_backend(v)} "
+                          f"--threads {{threads}} --quiet", f"dagger/{v}/dagger.json.done", resumable=True))
+    for v in variants:
+        steps.append(Step(f"rollout-{v}", _ROLL + f" --policy {{d}}/dagger/{v}/final --backend {_backend(v)} "
+                          f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json"))
+    steps += _oracle("many.h5", "{many_lstm_epochs}", "{many_lstm_batch}")
+    steps.append(Step("eval-lstm", "eval lstm " + " ".join(f"{{d}}/dagger/{v}/final" for v in variants)
+                      + " --data {d}/demos.h5 -o {d}/eval-lstm --quiet", "eval-lstm/lstm.json"))
+    return steps
+
+
+class _Keep(dict):
+    """format_map that fills some keys and keeps the other {placeholders} for later."""
+    def __missing__(self, key):
+        return "{" + key + "}"
+
+
+def _backend(variant: str) -> str:
+    return "torch" if variant == "fp" else "cpu"     # float encoders have no bit-exact CPU path
+
+
+RECIPES = {"paper": _paper, "beyond-paper": _beyond}
+DESCRIPTIONS = {
+    "paper": "the paper's recipe on 50 training scenes (docs/reproduction.md)",
+    "beyond-paper": "issue 16: 400 training scenes, the encoder fine-tuned on them, DAgger with the scripted operator",
+}
+
+
+def steps_of(name: str, scale: str, folder: str, variants: tuple[str, ...]) -> list[tuple[Step, list[str]]]:
+    if name not in RECIPES:
+        raise PbdcaeError(f"recipe {name!r}: unknown, expected one of {', '.join(RECIPES)}")
+    if scale not in SCALES:
+        raise PbdcaeError(f"--scale {scale!r}: unknown, expected one of {', '.join(SCALES)}")
+    bad = [v for v in variants if v not in ("pb", "fp", "fb")]
+    if bad or not variants or len(set(variants)) != len(variants):
+        raise PbdcaeError(f"--variants {','.join(variants)}: expected distinct names among pb, fp, fb")
+    keys = dict(SCALES[scale], d=folder)
+    return [(s, shlex.split(s.argv.format(**keys))) for s in RECIPES[name](variants)]
+
+
+def run_recipe(name: str, folder: str, scale: str = "full", variants: tuple[str, ...] = ("pb", "fp"),
+               resume: bool = False, force: bool = False, echo=print) -> dict:
+    from ..cli import main
+    steps = steps_of(name, scale, folder, variants)
+    state_path = os.path.join(folder, "recipe.json")
+    want = {"format": RECIPE_FORMAT, "recipe": name, "scale": scale, "variants": list(variants)}
+    if os.path.exists(state_path):
+        with open(state_path) as f:
+            state = json.load(f)
+        if resume:
+            diff = [k for k in ("recipe", "scale", "variants") if state.get(k) != want[k]]
+            if diff:
+                raise PbdcaeError(f"{state_path}: --resume of another recipe ({diff[0]} {state.get(diff[0])!r} "
+                                  f"recorded, {want[diff[0]]!r} given)")
+        elif not force:
+            raise PbdcaeError(f"{state_path}: already exists (use --resume to continue or --force to restart)")
+        else:
+            import shutil
+            shutil.rmtree(folder)
+            state = None
+    else:
+        if resume:
+            raise PbdcaeError(f"{state_path}: nothing to resume")
+        state = None
+    if state is None:
+        os.makedirs(folder, exist_ok=True)
+        state = {**want, "done": []}
+        write_json_atomic(state_path, state)
+    for step, argv in steps:
+        if step.name in state["done"]:
+            continue
+        out = os.path.join(folder, step.done_file)
+        started = os.path.exists(os.path.dirname(out)) if step.resumable else os.path.exists(out)
+        if step.resumable and started and _has_checkpoint(os.path.dirname(out)):
+            argv = argv + ["--resume"]
+        elif os.path.exists(out) or (not step.resumable and started):
+            argv = argv + ["--force"]
+        echo(f"recipe {name} [{scale}], step {step.name}: pbdcae-gen {shlex.join(argv)}")
+        if main(argv) != 0:
+            raise PbdcaeError(f"recipe {name}: step {step.name} failed (its error is above); "
+                              f"fix it and run again with --resume")
+        if step.name.startswith("dagger-"):
+            _link_final(os.path.dirname(out))
+        state["done"].append(step.name)
+        write_json_atomic(state_path, state)
+    return state
+
+
+def _has_checkpoint(run_dir: str) -> bool:
+    return any(os.path.isfile(os.path.join(run_dir, f)) for f in ("model.pt", "lstm.pt", "dagger.json"))
+
+
+def _link_final(dagger_dir: str) -> None:
+    """dagger/<v>/final: the last round's LSTM run (a relative symlink), and the done marker."""
+    with open(os.path.join(dagger_dir, "dagger.json")) as f:
+        result = json.load(f)["result"]
+    link = os.path.join(dagger_dir, "final")
+    if os.path.lexists(link):
+        os.unlink(link)
+    os.symlink(os.path.relpath(result, dagger_dir), link)
+    write_json_atomic(os.path.join(dagger_dir, "dagger.json.done"), {"result": result})
