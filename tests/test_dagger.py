@@ -189,7 +189,7 @@ def test_dagger_and_oracle_cli(tiny_policy, capsys):
 
 def test_recipes_run_resume_and_refuse(tmp_path, capsys):
     """The beyond-paper recipe end to end at the ci scale (pb only), then --resume after a lost tail."""
-    from pbdcae_gen.motion.recipes import run_recipe, steps_of
+    from pbdcae_gen.motion.recipes import steps_of
     out = tmp_path / "study"
     names = [s.name for s, _ in steps_of("beyond-paper", "ci", str(out), ("pb",))]
     assert names[:2] == ["data", "data-many"] and "dagger-pb" in names and "rollout-oracle" in names
