@@ -360,6 +360,7 @@ def cmd_train_dagger(args) -> None:
     s = DaggerSettings(policy=args.policy, data=args.data, output=args.output, rounds=args.rounds,
                        episodes=args.episodes, steps=args.steps, epochs=args.epochs, batch_size=args.batch_size,
                        lr=args.lr, lr_min=args.lr_min, dagger_weight=args.dagger_weight, expert_mix=args.expert_mix,
+                       gripper_weight=args.gripper_weight,
                        backend=args.backend, gripper_rule=args.gripper_rule, seed=args.seed, threads=args.threads,
                        resume=args.resume, force=args.force, progress=not args.quiet)
     r = run_dagger(s)
@@ -383,6 +384,7 @@ def cmd_recipe_show(args) -> None:
 
 def cmd_recipe_run(args) -> None:
     from .motion.recipes import run_recipe
+    check_output(args.output, [])
     st = run_recipe(args.name, args.output, args.scale, _variants(args.variants), resume=args.resume,
                     force=args.force)
     print(f"recipe {args.name} [{args.scale}]: {len(st['done'])} steps done in {args.output} "
@@ -647,7 +649,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=count(1, 65536), default=16, help="episodes per batch (each kind)")
     p.add_argument("--lr", type=POSITIVE, default=5e-4, help="start of each round's cosine schedule")
     p.add_argument("--lr-min", type=NONNEGATIVE, default=1e-5)
-    p.add_argument("--dagger-weight", type=POSITIVE, default=1.0, help="weight of the visits' single-step loss")
+    p.add_argument("--dagger-weight", type=POSITIVE, default=1.0, help="weight of the visits' motor loss")
+    p.add_argument("--gripper-weight", type=number(0.0, 1e6), default=12.0,
+                   help="the gripper's weight in that loss, against 1 for the mean of the 12 joints")
     p.add_argument("--expert-mix", type=number(0.0, 1.0), default=0.0,
                    help="probability per step of executing the expert's command instead of the policy's (beta)")
     p.add_argument("--backend", default="cpu", choices=["torch", "golden", "cpu", "oracle"],

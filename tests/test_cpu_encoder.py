@@ -91,3 +91,17 @@ def test_bench_cpu_cli(tmp_path):
                          (("bench", "cpu", "m.pt", "--frames", "0"), "--frames")):
         rc, out, err = run(*args, cwd=tmp_path)
         assert_clean_error(rc, err, needle)
+
+
+def test_an_encoder_call_leaves_torchs_thread_count_alone():
+    """The extension shares torch's OpenMP runtime: a 2-thread encoder call must not leave torch
+    (set to 1 thread) running its own work on 2 (it made a 1-thread LSTM training 6x slower)."""
+    import torch
+    bundle = model_to_bundle(get_model("tiny"))
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        CpuEncoder(bundle, threads=2).integers(frames_for("tiny", 1)[0])
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

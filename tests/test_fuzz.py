@@ -108,6 +108,15 @@ OPTION_CASES = [
     ("run", "--policy", "{root}/policy", "--data", "{root}/demos.h5", "--episode", "{v}"),
     ("rollout", "--policy", "{root}/lstm", "--episodes", "{v}", "--steps", "3", "-o", "{out}", "--quiet"),
     ("rollout", "--policy", "{root}/lstm", "--episodes", "1", "--steps", "{v}", "--quiet"),
+    ("train", "dagger", "--policy", "{root}/lstm", "--data", "{root}/demos.h5", "-o", "{out}", "--episodes", "1",
+     "--steps", "3", "--epochs", "1", "--quiet", "--expert-mix", "{v}"),
+    ("train", "dagger", "--policy", "{root}/lstm", "--data", "{root}/demos.h5", "-o", "{out}", "--episodes", "1",
+     "--steps", "3", "--epochs", "1", "--quiet", "--gripper-weight", "{v}"),
+    ("train", "dagger", "--policy", "{root}/lstm", "--data", "{root}/demos.h5", "-o", "{out}", "--episodes", "1",
+     "--steps", "3", "--epochs", "1", "--quiet", "--rounds", "{v}"),
+    ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{out}", "--preset", "tiny", "--epochs", "1", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet", "--foreground-weight", "{v}"),
+    ("eval", "readback", "{root}/run", "--data", "{root}/demos.h5", "--frame", "{v}"),
+    ("recipe", "show", "paper", "--variants", "{v}"),
     ("dataflow", "{root}/policy", "--frames", "{v}"),
     ("dataflow", "{root}/policy", "--fifo-depth", "{v}"),
     ("csim", "{root}/policy", "--frames", "{v}"),
@@ -262,10 +271,24 @@ def test_malformed_fields(world, tmp_path_factory, capsys, data, target):
     ("eval", "dcae", "{root}/run", "--data", "{root}/demos.h5", "-o", "{root}/run", "--force"),
     ("rollout", "--policy", "{root}/lstm", "--episodes", "1", "--steps", "3", "-o", "{root}/lstm", "--force"),
     ("data", "import", "frames", "{root}", "-o", "{root}/x.h5"),
+    ("train", "dagger", "--policy", "{root}/lstm", "--data", "{root}/demos.h5", "-o", "{root}/lstm", "--force",
+     "--episodes", "1", "--steps", "3", "--epochs", "1", "--quiet"),
+    ("train", "dagger", "--policy", "{root}/lstm", "--data", "{root}/demos.h5", "-o", "{root}", "--force",
+     "--episodes", "1", "--steps", "3", "--epochs", "1", "--quiet"),
+    ("eval", "readback", "{root}/run", "--data", "{root}/demos.h5", "-o", "{root}/run", "--force"),
 ])
 def test_an_output_never_destroys_an_input(world, capsys, argv):
     rc, err = check_contract([a.format(root=world) for a in argv], capsys, world)
     assert rc == 2 and ("is the input" in err or "contains the input" in err or "lies inside the input" in err), err
+
+
+def test_recipe_and_dagger_never_take_over_a_foreign_folder(world, capsys):
+    """--force replaces a recipe's or DAgger's own folder only, never another non-empty one."""
+    for argv in (["recipe", "run", "paper", "-o", world, "--force", "--scale", "ci"],
+                 ["train", "dagger", "--policy", world / "lstm", "--data", world / "demos.h5", "-o",
+                  world / "run", "--force", "--episodes", "1", "--steps", "3", "--epochs", "1", "--quiet"]):
+        rc, err = check_contract(argv, capsys, world)
+        assert rc == 2 and "is not a" in err, err
 
 
 def test_existing_outputs_need_force(world, tmp_path, capsys):

@@ -30,6 +30,21 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
+
+// The team size for one encoder call only.  The OpenMP runtime is the one torch loaded (one
+// libgomp per process), and omp_set_num_threads changes the calling thread's default for every
+// later parallel region: left set, a training that asked torch for 1 thread ran on 2, its idle
+// worker spinning at 50 % of a core.  So the previous value is put back when the call ends.
+struct ScopedOmpThreads {
+#ifdef _OPENMP
+    int previous;
+    explicit ScopedOmpThreads(int n) : previous(omp_get_max_threads()) { omp_set_num_threads(n < 1 ? 1 : n); }
+    ~ScopedOmpThreads() { omp_set_num_threads(previous); }
+#else
+    explicit ScopedOmpThreads(int) {}
+#endif
+};
+
 #if defined(__x86_64__)
 #include <immintrin.h>
 #define PBDCAE_X86 1
@@ -344,11 +359,7 @@ struct Encoder {
         if (frame.ndim() != 3 || frame.shape(0) != first.h || frame.shape(1) != first.w || frame.shape(2) != 3)
             throw py::value_error("frame: expected uint8 (" + std::to_string(first.h) + ", " +
                                   std::to_string(first.w) + ", 3)");
-#ifdef _OPENMP
-        omp_set_num_threads(threads < 1 ? 1 : threads);
-#else
-        (void)threads;
-#endif
+        const ScopedOmpThreads team(threads);
         std::vector<py::array> outs;
         std::vector<uint64_t> cur, next;
         const uint8_t* px = frame.data();

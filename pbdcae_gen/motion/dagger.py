@@ -8,7 +8,9 @@ scenes (seeds (seed, r, i, 0xDA66), apart from `data synth`'s and from `rollout`
 step the LSTM input it saw (features, joint and gripper readings) and the expert's command from
 that state, and trains the policy of round r on the demonstration file and the visits of
 rounds 1..r (train lstm --dagger DIR --init-from the previous round: the same encoder and
-normalization, its weights as the start).  The executed command is the policy's, or the
+normalization, its weights as the start): per optimizer step the paper's loss on a batch of
+demonstrations plus --dagger-weight times the motor loss (losses.motor_loss: the expert's
+joints and gripper as targets, the gripper weighted --gripper-weight) on a batch of visits.  The executed command is the policy's, or the
 expert's with probability --expert-mix per step (DAgger's beta; 0 by default, pure on-policy).
 
 The folder:
@@ -126,6 +128,7 @@ class DaggerSettings:
     lr: float = 5e-4
     lr_min: float = 1e-5
     dagger_weight: float = 1.0
+    gripper_weight: float = 12.0     # the gripper's weight in the visits' motor loss (losses.motor_loss)
     expert_mix: float = 0.0
     backend: str = "cpu"
     gripper_rule: str = "raw"
@@ -137,6 +140,7 @@ class DaggerSettings:
 
 
 RESUME_MUST_MATCH = ("policy", "data", "episodes", "steps", "epochs", "batch_size", "lr", "lr_min", "dagger_weight",
+                     "gripper_weight",
                      "expert_mix", "backend", "gripper_rule", "seed")
 
 
@@ -180,6 +184,11 @@ def run_dagger(s: DaggerSettings) -> dict:
     else:
         if s.resume:
             raise PbdcaeError(f"{state_path}: nothing to resume")
+        if os.path.isdir(s.output) and os.listdir(s.output):
+            raise PbdcaeError(f"{s.output}: exists and is not a DAgger folder (no dagger.json); "
+                              f"name a new or empty folder")
+        if os.path.exists(s.output) and not os.path.isdir(s.output):
+            raise PbdcaeError(f"{s.output}: exists and is not a folder")
         state = None
     if state is None:
         state = {"format": DAGGER_FORMAT, "version": 1, "settings": settings, "rounds": []}
@@ -217,6 +226,7 @@ def run_dagger(s: DaggerSettings) -> dict:
                               batch_size=s.batch_size, lr=s.lr, lr_schedule="cosine", lr_min=s.lr_min,
                               seed=s.seed + r, threads=s.threads, progress=s.progress,
                               dagger=s.output, dagger_rounds=r, dagger_weight=s.dagger_weight,
+                              dagger_gripper_weight=s.gripper_weight,
                               init_from=previous,
                               resume=os.path.isfile(os.path.join(lstm_dir, "lstm.pt")))
             train_lstm(ls)

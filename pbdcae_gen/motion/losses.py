@@ -69,9 +69,14 @@ def multi_step_prediction(model: MotionLSTM, x0: torch.Tensor, steps: int) -> to
     return torch.stack(out, 1)
 
 
-def single_step_loss(model: MotionLSTM, x: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Teacher-forced single-step loss with separate targets (DAgger's visited states, motion/dagger.py):
-    x, target (B, T, D), target[:, k] the desired output for input x[:, k]; mean over valid steps of
-    |target - y|^2 / D, as Ls."""
+def motor_loss(model: MotionLSTM, x: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, features: int,
+               gripper_weight: float) -> torch.Tensor:
+    """DAgger's loss on visited states (motion/dagger.py): teacher forced, only the motor part of the
+    output against the expert's command, (mean over the 12 joints of e^2 + gripper_weight * e_g^2) /
+    (1 + gripper_weight), normalized units.  Why not Ls: there the gripper is 1 of 77 components, and
+    the first DAgger rounds, dominated by "closed on nothing: open" labels, taught a policy that then
+    never closed (docs/reproduction.md); the visits' features are the policy's inputs, not its task."""
     y, _ = model.sequence(x)
-    return _masked_mean(((target - y) ** 2).mean(2), mask.to(x.dtype))
+    e = (target - y)[..., features:] ** 2
+    per_step = (e[..., :-1].mean(2) + gripper_weight * e[..., -1]) / (1.0 + gripper_weight)
+    return _masked_mean(per_step, mask.to(x.dtype))

@@ -165,6 +165,11 @@ def run_recipe(name: str, folder: str, scale: str = "full", variants: tuple[str,
     else:
         if resume:
             raise PbdcaeError(f"{state_path}: nothing to resume")
+        if os.path.isdir(folder) and os.listdir(folder):
+            raise PbdcaeError(f"{folder}: exists and is not a recipe folder (no recipe.json); "
+                              f"name a new or empty folder")
+        if os.path.exists(folder) and not os.path.isdir(folder):
+            raise PbdcaeError(f"{folder}: exists and is not a folder")
         state = None
     if state is None:
         os.makedirs(folder, exist_ok=True)

@@ -29,7 +29,7 @@ from ..common.errors import PbdcaeError
 from .features import extract, model_hash
 from . import oracle
 from .checkpoint import load_lstm, save_lstm
-from .losses import paper_losses, single_step_loss
+from .losses import motor_loss, paper_losses
 from .model import MotionLSTM, Normalizer, chrono_init_
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
 from ..common.runlog import EpochLog
@@ -39,7 +39,7 @@ LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss
               "val_joint_rmse_deg", "lr", "epoch_s", "wall_s"]
 RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "alpha", "beta", "gamma", "seed",
                      "hidden", "layers", "clip", "init", "joint_norm", "init_from", "dagger", "dagger_rounds",
-                     "dagger_weight")
+                     "dagger_weight", "dagger_gripper_weight")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (motion.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (motion.model.Normalizer)
 
@@ -61,7 +61,8 @@ class LstmSettings(RunSettings):
     init_from: str = ""              # start from this LSTM run's weights and normalization (same encoder)
     dagger: str = ""                 # a DAgger folder (motion/dagger.py): its visits are trained on too
     dagger_rounds: int = 0           # ... those of rounds 1..dagger_rounds
-    dagger_weight: float = 1.0       # weight of the single-step loss on the visits
+    dagger_weight: float = 1.0       # weight of the motor loss on the visits (losses.motor_loss)
+    dagger_gripper_weight: float = 12.0   # ... in which the gripper weighs as much as the 12 joints together
 
 
 def visuomotor_sequences(features: dict, demos: DemoFile, names: list[str]) -> list[np.ndarray]:
@@ -180,7 +181,7 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     visits = []
     if s.dagger:
         from .dagger import dagger_targets, load_visits, visit_files
-        if s.dagger_rounds < 1 or not s.dagger_weight > 0:
+        if s.dagger_rounds < 1 or not s.dagger_weight > 0 or not s.dagger_gripper_weight >= 0:
             raise PbdcaeError(f"--dagger: needs dagger_rounds >= 1 and dagger_weight > 0 (got {s.dagger_rounds}, "
                               f"{s.dagger_weight})")
         visits = [(norm.encode(x[:-1]), norm.encode(dagger_targets(x, y, nf)))
@@ -232,7 +233,8 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
                 v_next += len(pick)
                 vx, vmask = pad_batch([visits[k][0] for k in pick])
                 vy, _ = pad_batch([visits[k][1] for k in pick])
-                loss_d = single_step_loss(model, vx.to(device), vy.to(device), vmask.to(device))
+                loss_d = motor_loss(model, vx.to(device), vy.to(device), vmask.to(device), nf,
+                                    s.dagger_gripper_weight)
                 total = total + s.dagger_weight * loss_d
             opt.zero_grad(set_to_none=True)
             total.backward()

@@ -15,9 +15,12 @@ operator would command there:
   reset).  Position, not joint angles: a policy whose wrist is a few degrees off would
   otherwise match the wrong part of the path (a first version matched joints, and its labels
   kept pulling a policy that hovered over the corner back up to the approach height).
-* Joints.  It commands the plan's next step plus the current error, shrunk by GAIN:
-  plan[tau+1] + (1 - GAIN) (q - plan[tau]).  On the plan (q = plan[tau]) that is exactly
-  plan[tau+1]: the operator's own states get its own commands back.
+* Joints.  It commands the plan's next step, approached from the current reading at a
+  limited speed: q + clip(plan[tau+1] - q, -m, m), m = max(MAX_STEP_DEG, |plan[tau+1] -
+  plan[tau]|) per joint.  On the plan (q = plan[tau]) that is exactly plan[tau+1]: the
+  operator's own states get its own commands back.  Off it, the whole error is corrected at up
+  to MAX_STEP_DEG per step (a first version removed only 30 % of the error per step; its
+  labels mostly repeated what the policy did, and DAgger on them taught a policy that hovered).
 * Gripper.  The plan's next command grip[tau+1], except near the grasp, where a command
   taken from the plan alone would close the fingers wherever they are:
   - the plan says closed but the towel is not held and the fingers are open: close only if
@@ -35,7 +38,7 @@ import numpy as np
 
 from ..common.errors import PbdcaeError
 
-GAIN = 0.3          # fraction of the error removed per step (an error halves in 2 steps)
+MAX_STEP_DEG = 3.0  # fastest correction per joint and step (the demonstrations: 99.9 % of steps <= 2.1 deg)
 WINDOW = 60         # plan steps the progress may advance per call (6 s: past a hesitation over the corner)
 
 
@@ -51,10 +54,11 @@ def operator_plan(seed: int, length: int | None = None) -> tuple[np.ndarray, np.
 
 
 class ScriptedExpert:
-    def __init__(self, seed: int, length: int | None = None, gain: float = GAIN, window: int = WINDOW):
-        if not 0.0 < gain <= 1.0 or window < 1:
-            raise PbdcaeError(f"expert: gain must be in (0, 1] and window >= 1 (got {gain}, {window})")
-        self.seed, self.gain, self.window = int(seed), float(gain), int(window)
+    def __init__(self, seed: int, length: int | None = None, max_step_deg: float = MAX_STEP_DEG,
+                 window: int = WINDOW):
+        if not max_step_deg > 0 or window < 1:
+            raise PbdcaeError(f"expert: max_step_deg must be > 0 and window >= 1 (got {max_step_deg}, {window})")
+        self.seed, self.max_step, self.window = int(seed), float(max_step_deg), int(window)
         self.plan, self.grip, self.corner = operator_plan(seed, length)
         self.plan64 = self.plan.astype(np.float64)
         from .kinematics import both_arms
@@ -99,5 +103,6 @@ class ScriptedExpert:
                     g, tau = 0.0, self.close_at - 1
                     now = nxt = self.plan64[tau]
         self.tau = tau
-        cmd = nxt + (1.0 - self.gain) * (q - now)
+        m = np.maximum(self.max_step, np.abs(nxt - now))
+        cmd = q + np.clip(nxt - q, -m, m)
         return cmd.astype(np.float32), g
