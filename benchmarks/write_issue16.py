@@ -19,15 +19,17 @@ import os
 # rollouts/<folder>: what each one measured
 ROLLOUTS = {
     "oracle-paper": "oracle LSTM, paper recipe (50 training scenes, 100 epochs, batch 8)",
+    "oracle-paper-hysteresis": "the same, --gripper-rule hysteresis",
     "oracle-many": "oracle LSTM, 400 training scenes (40 epochs, batch 32)",
-    "oracle-dagger": "oracle LSTM, 400 scenes + DAgger",
-    "pb-many": "PB policy, 400 training scenes, plain encoder fine-tune",
-    "pb-many-dagger": "PB policy, 400 scenes + DAgger",
-    "pb-fg": "PB policy, 400 scenes, foreground-weighted encoder",
-    "pb-fg-dagger": "PB policy, 400 scenes, foreground-weighted encoder + DAgger (the improved recipe)",
-    "fp-improved": "FP policy, the improved recipe",
+    "oracle-dagger-r1": "oracle, 400 scenes + DAgger round 1 (--expert-mix 0.5)",
+    "oracle-dagger-r2": "oracle, 400 scenes + DAgger round 2",
+    "oracle-dagger-r3": "oracle, 400 scenes + DAgger round 3",
+    "oracle-dagger-r4": "oracle, 400 scenes + DAgger round 4",
+    "oracle-dagger-r2-hysteresis": "oracle DAgger round 2, --gripper-rule hysteresis",
+    "pb-many": "PB policy, 400 training scenes (enc_pb), 40 epochs, batch 32",
+    "pb-many-dagger": "PB policy, 400 scenes + DAgger, 2 rounds (--expert-mix 0.5): the beyond-paper recipe",
 }
-RUNS = ("enc_pb", "enc_pb_fg", "oracle50", "oracle400", "pb400", "pbfg400")
+RUNS = ("enc_pb", "enc_pb_fg", "oracle50", "oracle400", "pb400")
 
 
 def _read(path):
@@ -44,7 +46,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--root", required=True)
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "reproduction.json"))
-    ap.add_argument("--improved", default="pb-fg-dagger", help="the rollouts folder of the improved PB policy")
+    ap.add_argument("--improved", default="pb-many-dagger", help="the rollouts folder of the improved PB policy")
     a = ap.parse_args()
     out = _read(a.out) if os.path.isfile(a.out) else {}
     i16 = {}
@@ -56,7 +58,7 @@ def main():
             rolls[name] = {"what": what, "success_rate": r["success_rate"], "successes": r["successes"],
                            "episodes": r["episodes"], "steps": r["steps"], "seed": r["seed"],
                            "backend": r["backend"], "gripper_rule": r.get("gripper_rule", "raw"),
-                           "grasped": sum(x["folded"] or x["fold_error_m"] is not None for x in r["results"])}
+                           "folded": sum(x["folded"] for x in r["results"])}
     i16["rollouts"] = rolls
     if "oracle-paper" in rolls or "oracle-many" in rolls or "oracle-dagger" in rolls:
         out["oracle_rollout_success"] = {k.split("-", 1)[1]: v["success_rate"] for k, v in rolls.items()
@@ -64,22 +66,31 @@ def main():
     improved = {}
     if a.improved in rolls:
         improved["pb"] = rolls[a.improved]["success_rate"]
-    if "fp-improved" in rolls:
-        improved["fp"] = rolls["fp-improved"]["success_rate"]
     if improved:
         out["rollout_success_improved"] = improved
+        out["rollout_success_improved_note"] = ("PB: 400 training scenes + 2 DAgger rounds, 50 new scenes; fp not "
+                                                "rerun (CPU budget, docs/reproduction.md 'Issue 16')")
     p = os.path.join(a.root, "readback", "readback.json")
     if os.path.isfile(p):
         rb = _read(p)
+        def name(r):    # encoders outside ROOT: the 1-epoch x 4,000-frame runs on demos.h5 of docs/reproduction.md
+            rel = os.path.relpath(r["encoder"], a.root)
+            return f"{r['variant']}-1x4000-demos" if rel.startswith("..") else rel
         out["corner_readback_cm"] = {
-            f"{os.path.basename(r['encoder'])}:{r['probe']}": {
+            f"{name(r)}:{r['probe']}": {
                 "variant": r["variant"], "val_error_cm": round(r["val_error_cm"], 3),
                 "mean_baseline_cm": round(r["mean_baseline_cm"], 3), "train_episodes": r["train_episodes"],
                 "val_episodes": r["val_episodes"]} for r in rb["results"]}
     p = os.path.join(a.root, "eval-paper", "lstm.json")
     if os.path.isfile(p):
         ev = _read(p)
-        out["joint_err_deg_improved"] = {k.split(":")[0]: m["joint_rmse_deg"] for k, m in ev["models"].items()}
+        # the improved PB policy is the DAgger one; the others (oracles, PB without DAgger) are kept beside it
+        out["joint_err_deg_improved"] = {"pb": next(m["joint_rmse_deg"] for k, m in ev["models"].items()
+                                                    if "dag_pb" in m["run"])}
+        out["joint_err_deg_improved_note"] = ("fp and fb were not rerun at 400 scenes (CPU budget: the float "
+                                              "encoder's features of many.h5 take ~66 min in torch on one core)")
+        out["issue16_joint_err_deg"] = {os.path.relpath(m["run"], a.root): m["joint_rmse_deg"]
+                                        for m in ev["models"].values()}
         out["joint_err_improved_baselines_deg"] = ev["baselines_joint_rmse_deg"]
     budgets = {}
     for run in RUNS:
@@ -91,7 +102,7 @@ def main():
                                            "frames_per_epoch", "init_from", "foreground_weight", "encoder")
                     if rj.get(k) not in (None, "")}
             budgets[run] = {**keep, "steps": int(last["global_step"]), "wall_s": float(last["wall_s"])}
-    for dag in ("dag_oracle2", "dag_pb", "dag_pbfg"):
+    for dag in ("dag_oracle3", "dag_pb"):
         p = os.path.join(a.root, dag, "dagger.json")
         if os.path.isfile(p):
             dj = _read(p)

@@ -216,3 +216,18 @@ def test_recipes_run_resume_and_refuse(tmp_path, capsys):
     assert json.loads((out / "recipe.json").read_text())["done"] == names
     assert main(["recipe", "show", "paper", "--variants", "pb,zz"]) == 2
     assert "--variants" in capsys.readouterr().err
+
+
+def test_pb_rollouts_are_the_same_on_torch_golden_and_cpu(tiny_policy):
+    """Issue 16's goal 3: the same closed loop, bit for bit, whichever backend computes the features."""
+    from pbdcae_gen.motion.dagger import collect
+    from pbdcae_gen.runtime.policy import Policy
+    root, _ = tiny_policy
+    seeds = [rollout_seed(3, i) for i in range(2)]
+    runs = {b: collect(Policy.from_run(str(root / "l0"), backend=b), seeds, 25, progress=False)
+            for b in ("torch", "golden", "cpu")}
+    ref_arrays, ref_results = runs["torch"]
+    for b in ("golden", "cpu"):
+        arrays, results = runs[b]
+        assert results == ref_results
+        assert all(np.array_equal(arrays[k], ref_arrays[k]) for k in ref_arrays), b

@@ -11,7 +11,9 @@ from .atomic import atomic_path
 from .errors import PbdcaeError
 
 
-def check_resume_settings(run_dir: str, settings: dict, must_match: tuple) -> None:
+def check_resume_settings(run_dir: str, settings: dict, must_match: tuple, defaults: dict | None = None) -> None:
+    """run.json of run_dir agrees with `settings` on `must_match`.  A key the recorded run lacks (a
+    setting added to the tool after the run started) counts as its default: the value the run used."""
     path = os.path.join(run_dir, "run.json")
     if not os.path.isfile(path):
         raise PbdcaeError(f"{path}: missing, cannot resume (not a training run folder?)")
@@ -22,9 +24,11 @@ def check_resume_settings(run_dir: str, settings: dict, must_match: tuple) -> No
         raise PbdcaeError(f"{path}: not readable JSON ({exc}); cannot resume") from None
     if not isinstance(old, dict):
         raise PbdcaeError(f"{path}: not a JSON object; cannot resume")
+    defaults = defaults or {}
     for key in must_match:
-        if old.get(key) != settings.get(key):
-            raise PbdcaeError(f"{path}: '{key}' was {old.get(key)!r}, this run asks for {settings.get(key)!r}; "
+        was = old[key] if key in old else defaults.get(key)
+        if was != settings.get(key):
+            raise PbdcaeError(f"{path}: '{key}' was {was!r}, this run asks for {settings.get(key)!r}; "
                               f"--resume must use the same settings")
 
 

@@ -66,7 +66,10 @@ def check_run_start(s, checkpoint: str, settings: dict, must_match: tuple) -> No
     epochs under a cosine schedule, which spans the run's epochs: more epochs would bend the
     part already trained).  Otherwise an existing checkpoint needs --force."""
     if s.resume:
-        check_resume_settings(s.output, settings, must_match + (("epochs",) if s.lr_schedule == "cosine" else ()))
+        import dataclasses
+        defaults = {f.name: f.default for f in dataclasses.fields(s) if f.default is not dataclasses.MISSING}
+        check_resume_settings(s.output, settings, must_match + (("epochs",) if s.lr_schedule == "cosine" else ()),
+                              defaults)
         remove_stale_checkpoint_temporaries(s.output)
         return
     if os.path.exists(checkpoint) and not s.force:

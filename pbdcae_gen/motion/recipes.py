@@ -7,7 +7,10 @@
 losses and LSTM, the raw gripper command.  'beyond-paper' is issue 16's improvement, each
 change measured there: 400 training scenes instead of 50 (diversity at a fixed frame budget),
 the encoder fine-tuned on them, the LSTM trained on them, then DAgger rounds with the
-scripted operator as the expert.  Both end with the same closed-loop test (50 new scenes)
+scripted operator as the expert (half of the executed steps the expert's, --expert-mix 0.5).
+It is what issue 16 measured, not a recipe that meets its goal: on this CPU budget the PB policy
+still misses the grasp, because its 64 features barely hold the towel corner
+(docs/reproduction.md, "Issue 16").  Both end with the same closed-loop test (50 new scenes)
 and the paper's open-loop test on the 75-scene set's validation episodes.
 
 A recipe is a list of steps, each one pbdcae-gen command run in this process; DIR/recipe.json
@@ -102,7 +105,7 @@ def _beyond(variants) -> list[Step]:
                           " --val-every 5", f"runs/{v}-many-lstm/lstm.pt", resumable=True))
         steps.append(Step(f"dagger-{v}", f"train dagger --policy {{d}}/runs/{v}-many-lstm --data {{d}}/many.h5 "
                           f"-o {{d}}/dagger/{v} --rounds {{rounds}} --episodes {{dagger_episodes}} "
-                          f"--epochs {{dagger_epochs}} --batch-size {{many_lstm_batch}} --backend {_backend(v)} "
+                          f"--epochs {{dagger_epochs}} --batch-size {{many_lstm_batch}} --backend {_backend(v)} --expert-mix 0.5 "
                           f"--threads {{threads}} --quiet", f"dagger/{v}/dagger.json.done", resumable=True))
     for v in variants:
         steps.append(Step(f"rollout-{v}", _ROLL + f" --policy {{d}}/dagger/{v}/final --backend {_backend(v)} "
