@@ -65,7 +65,7 @@ def open_encoder(path: str | Path):
     if kind in (HLS_PROJECT, POLICY_FOLDER):
         return read_bundle(str(project_bundle_path(p))), f"{p.name}/bundle.pbb"
     if kind == LSTM_RUN:
-        return open_encoder(open_lstm_run(p).encoder_path)
+        return open_encoder(lstm_encoder_path(p))
     from .vision.checkpoint import load_checkpoint, resolve_model_path
     from .vision.export import model_to_bundle
     ckpt = Path(resolve_model_path(str(p)))
@@ -83,7 +83,7 @@ def open_model_config(path: str | Path):
         return ModelConfig.from_dict(bundle.source.get("preset_config", {}),
                                      where=f"{path}: source.preset_config"), bundle
     if kind == LSTM_RUN:
-        return open_model_config(open_lstm_run(path).encoder_path)
+        return open_model_config(lstm_encoder_path(path))
     from .vision.checkpoint import load_checkpoint
     from .vision.export import model_to_bundle
     model, _ = load_checkpoint(str(path))
@@ -136,6 +136,15 @@ def open_lstm_run(path: str | Path) -> LstmRun:
     encoder, _ = load_checkpoint(enc_path)
     check_pair(run, payload, encoder, model_hash(encoder))
     return LstmRun(run, model, norm, payload, encoder, enc_path)
+
+
+def lstm_encoder_path(path: str | Path) -> str:
+    """The image encoder an LSTM run was trained on; refused for an oracle LSTM, which has none."""
+    run = open_lstm_run(path)
+    if run.encoder is None:
+        raise PbdcaeError(f"{path}: trained with --encoder oracle (the demonstrator's towel state, no image "
+                          f"encoder); there is no encoder to export, report or run, only `rollout --backend oracle`")
+    return run.encoder_path
 
 
 def check_pair(run: str, payload: dict, encoder, encoder_hash: str) -> None:

@@ -87,7 +87,7 @@ def cmd_report(args) -> None:
 
 
 def cmd_export(args) -> None:
-    from .artefacts import LSTM_RUN, identify, open_encoder, open_lstm_run
+    from .artefacts import LSTM_RUN, identify, lstm_encoder_path, open_encoder, open_lstm_run
     from .hls.project import write_project
     from .hls.report import estimate_table
     from .hls.vectors import test_frames
@@ -96,7 +96,7 @@ def cmd_export(args) -> None:
     check_output(args.output, [args.model])
     if identify(args.model) == LSTM_RUN:          # the encoder it was trained on, plus the host/ files
         run = open_lstm_run(args.model)
-        extra, encoder = host_files(run.host_arrays()), run.encoder_path
+        extra, encoder = host_files(run.host_arrays()), lstm_encoder_path(args.model)
         check_output(args.output, [encoder])
     bundle, source = open_encoder(encoder)
     plan, tp, planned = _plan(bundle, args)

@@ -178,10 +178,14 @@ def test_dagger_and_oracle_cli(tiny_policy, capsys):
     assert "fold success" in capsys.readouterr().out
     assert main(["rollout", "--policy", str(root / "oracle"), "--backend", "cpu", "--episodes", "1",
                  "--steps", "5", "--quiet"]) == 2
-    assert "--backend oracle runs exactly" in capsys.readouterr().err
+    assert "it runs only in the demonstrator" in capsys.readouterr().err
     assert main(["rollout", "--policy", str(root / "l0"), "--backend", "oracle", "--episodes", "1",
                  "--steps", "5", "--quiet"]) == 2
-    assert "--backend oracle runs exactly" in capsys.readouterr().err
+    assert "--backend oracle runs only LSTMs trained" in capsys.readouterr().err
+    for argv in (["export", str(root / "oracle"), "-o", str(root / "x")], ["report", str(root / "oracle")]):
+        assert main(argv) == 2
+        assert "no encoder to export" in capsys.readouterr().err
+    assert not (root / "x").exists()
     assert main(["eval", "lstm", str(root / "oracle"), "--data", str(data), "-o", str(root / "oracle-eval"),
                  "--quiet"]) == 0
     assert "oracle" in json.loads((root / "oracle-eval" / "lstm.json").read_text())["models"]

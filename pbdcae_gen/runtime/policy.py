@@ -92,10 +92,13 @@ class Policy:
             raise PbdcaeError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
         r = open_lstm_run(run)
         lstm = LstmRuntime(r.host_arrays(), f"{run}: lstm")
-        if r.encoder is None or backend == "oracle":
-            if r.encoder is not None or backend != "oracle":
-                raise PbdcaeError(f"{run}: --backend oracle runs exactly the LSTMs trained with --encoder oracle "
-                                  f"(this one was trained on {'image features' if r.encoder is not None else 'the oracle'})")
+        if r.encoder is None and backend != "oracle":
+            raise PbdcaeError(f"{run}: trained with --encoder oracle (the demonstrator's towel state, no image); "
+                              f"it runs only in the demonstrator: rollout --backend oracle")
+        if r.encoder is not None and backend == "oracle":
+            raise PbdcaeError(f"{run}: --backend oracle runs only LSTMs trained with --encoder oracle; this one "
+                              f"was trained on image features")
+        if r.encoder is None:
             from ..motion.oracle import OracleFeatures
             rec = r.payload["encoder"]
             return cls(lstm, OracleFeatures(), (int(rec["height"]), int(rec["width"])), color, backend)
