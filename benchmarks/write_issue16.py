@@ -21,6 +21,7 @@ ROLLOUTS = {
     "oracle-paper": "oracle LSTM, paper recipe (50 training scenes, 100 epochs, batch 8)",
     "oracle-paper-hysteresis": "the same, --gripper-rule hysteresis",
     "oracle-many": "oracle LSTM, 400 training scenes (40 epochs, batch 32)",
+    "oracle-many-e100": "oracle LSTM, 400 training scenes, 100 epochs (batch 32)",
     "oracle-dagger-r1": "oracle, 400 scenes + DAgger round 1 (--expert-mix 0.5)",
     "oracle-dagger-r2": "oracle, 400 scenes + DAgger round 2",
     "oracle-dagger-r3": "oracle, 400 scenes + DAgger round 3",
@@ -29,7 +30,7 @@ ROLLOUTS = {
     "pb-many": "PB policy, 400 training scenes (enc_pb), 40 epochs, batch 32",
     "pb-many-dagger": "PB policy, 400 scenes + DAgger, 2 rounds (--expert-mix 0.5): the beyond-paper recipe",
 }
-RUNS = ("enc_pb", "enc_pb_fg", "oracle50", "oracle400", "pb400")
+RUNS = ("enc_pb", "enc_pb_fg", "oracle50", "oracle400", "oracle400e100", "pb400")
 
 
 def _read(path):
