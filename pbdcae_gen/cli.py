@@ -447,6 +447,14 @@ def _target_fps(text: str):
         raise argparse.ArgumentTypeError(f"{text!r}: expected a frame rate > 0 or 'max'") from None
 
 
+def _run_flags(p: argparse.ArgumentParser) -> None:
+    """The flags of a resumable training run (train lstm, train dagger)."""
+    p.add_argument("--threads", type=THREADS, default=0, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--resume", action="store_true", help="continue the run in the output folder")
+    p.add_argument("--force", action="store_true", help="restart, replacing an existing run")
+    p.add_argument("--quiet", action="store_true")
+
+
 def _fold_options(p: argparse.ArgumentParser) -> None:
     from .hls.boards import BOARDS, DEFAULT_BOARD
     from .hls.plan import DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS
@@ -631,10 +639,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--init-from", help="start from this LSTM run's weights and normalization (same encoder)")
     p.add_argument("--val-every", type=count(1, 1_000_000), default=10, help="multi-step validation every N epochs")
     p.add_argument("--device", default="auto")
-    p.add_argument("--threads", type=THREADS, default=0)
-    p.add_argument("--resume", action="store_true")
-    p.add_argument("--force", action="store_true")
-    p.add_argument("--quiet", action="store_true")
+    _run_flags(p)
     p.set_defaults(func=cmd_train_lstm)
 
     p = tr.add_parser("dagger", help="DAgger: roll the policy out, label its states with the scripted operator, "
@@ -658,10 +663,7 @@ def parser() -> argparse.ArgumentParser:
                    help="encoder backend of the rollouts (cpu: bit-exact and fastest; fp encoders need torch)")
     p.add_argument("--gripper-rule", default="raw", choices=["raw", "hysteresis"])
     p.add_argument("--seed", type=SEED, default=0)
-    p.add_argument("--threads", type=THREADS, default=0)
-    p.add_argument("--resume", action="store_true")
-    p.add_argument("--force", action="store_true")
-    p.add_argument("--quiet", action="store_true")
+    _run_flags(p)
     p.set_defaults(func=cmd_train_dagger)
 
     rc = sub.add_parser("recipe", help="named recipes: the whole study in one command (motion/recipes.py)"

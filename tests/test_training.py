@@ -195,5 +195,14 @@ def test_foreground_weighted_loss(tiny_demos, tmp_path):
     assert _same(_weights(tmp_path / "whole"), _weights(tmp_path / "cut"))
     with pytest.raises(PbdcaeError, match="foreground_weight"):
         train(_settings(tiny_demos, tmp_path / "cut", foreground_weight=1.0, resume=True))
+    # still an ordinary PB encoder: it exports, and torch's feature integers are golden's
+    from golden import run_encoder
+    from pbdcae_gen.motion.features import feature_integers
+    from pbdcae_gen.vision.export import model_to_bundle
+    model, _ = load_checkpoint(str(tmp_path / "whole"))
+    bundle = model_to_bundle(model)
+    ints = feature_integers(model, frames)
+    for k in range(len(frames)):
+        assert np.array_equal(ints[k], run_encoder(bundle, frames[k])[bundle.layers[-1].name])
     plain_run = train(_settings(tiny_demos, tmp_path / "plain"))
     assert plain_run is not None and not _same(_weights(tmp_path / "whole"), _weights(tmp_path / "plain"))

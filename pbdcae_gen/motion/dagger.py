@@ -10,8 +10,9 @@ that state, and trains the policy of round r on the demonstration file and the v
 rounds 1..r (train lstm --dagger DIR --init-from the previous round: the same encoder and
 normalization, its weights as the start): per optimizer step the paper's loss on a batch of
 demonstrations plus --dagger-weight times the motor loss (losses.motor_loss: the expert's
-joints and gripper as targets, the gripper weighted --gripper-weight) on a batch of visits.  The executed command is the policy's, or the
-expert's with probability --expert-mix per step (DAgger's beta; 0 by default, pure on-policy).
+joints and gripper as targets, the gripper weighted --gripper-weight) on a batch of visits.
+The executed command is the policy's, or the expert's with probability --expert-mix per step
+(DAgger's beta; 0 by default, pure on-policy).
 
 The folder:
     DIR/dagger.json                 settings, and per finished round its rollout success
@@ -111,7 +112,8 @@ def visit_files(root: str, upto: int) -> list[str]:
 
 def dagger_targets(x: np.ndarray, y: np.ndarray, features: int) -> np.ndarray:
     """Single-step targets of a visited sequence: for the input at t, the next visited features
-    and the expert's motor command from state t.  (T-1, D)."""
+    and the expert's motor command from state t.  (T-1, D), the layout of the LSTM's output;
+    losses.motor_loss scores only the motor part."""
     return np.concatenate([x[1:, :features], y[:-1]], axis=1)
 
 

@@ -47,13 +47,17 @@ def readback(train_x: np.ndarray, train_y: np.ndarray, val_x: np.ndarray, val_y:
     tx, vx = (train_x - mu) / sd, (val_x - mu) / sd
     alpha = min(ALPHAS, key=lambda a: loo_error(tx, train_y, a))
     w, b = ridge_fit(tx, train_y, alpha)
-    err = np.hypot(*(vx @ w + b - val_y).T)
+    return {**_scores(vx @ w + b, train_x, train_y, val_y), "alpha": alpha}
+
+
+def _scores(pred: np.ndarray, train_x: np.ndarray, train_y: np.ndarray, val_y: np.ndarray) -> dict:
+    """A probe's validation errors in cm beside the training-mean baseline (both probes report these)."""
+    err = np.hypot(*(pred - val_y).T)
     base = np.hypot(*(train_y.mean(axis=0) - val_y).T)
     spread = np.hypot(*(val_y - val_y.mean(axis=0)).T)
     return {"val_error_cm": 100 * float(err.mean()), "val_error_cm_max": 100 * float(err.max()),
             "mean_baseline_cm": 100 * float(base.mean()), "corner_spread_cm": 100 * float(spread.mean()),
-            "alpha": alpha, "train_episodes": int(len(train_x)), "val_episodes": int(len(val_x)),
-            "features": int(train_x.shape[1])}
+            "train_episodes": int(len(train_x)), "val_episodes": int(len(val_y)), "features": int(train_x.shape[1])}
 
 
 def mlp_readback(train_x: np.ndarray, train_y: np.ndarray, val_x: np.ndarray, val_y: np.ndarray,
@@ -64,26 +68,30 @@ def mlp_readback(train_x: np.ndarray, train_y: np.ndarray, val_x: np.ndarray, va
     if len(train_x) < 10 or len(val_x) < 1:
         raise PbdcaeError(f"corner read-back (mlp): {len(train_x)} training and {len(val_x)} validation episodes, "
                           f"expected at least 10 and 1")
-    rng = np.random.default_rng([seed, 0xB0])
-    order = rng.permutation(len(train_x))
+    order = np.random.default_rng([seed, 0xB0]).permutation(len(train_x))
     hold, fit = order[: max(2, len(order) // 5)], order[max(2, len(order) // 5):]
     mu, sd = train_x[fit].mean(axis=0), train_x[fit].std(axis=0) + 1e-6
     ym = train_y[fit].mean(axis=0)
     t = lambda a: torch.as_tensor(a, dtype=torch.float32)                              # noqa: E731
-    fx, fy = t((train_x[fit] - mu) / sd), t((train_y[fit] - ym) * 100)                # targets in cm
-    hx, hy = t((train_x[hold] - mu) / sd), t((train_y[hold] - ym) * 100)
-    vx = t((val_x - mu) / sd)
+    fit_xy = (t((train_x[fit] - mu) / sd), t((train_y[fit] - ym) * 100))              # targets in cm
+    hold_xy = (t((train_x[hold] - mu) / sd), t((train_y[hold] - ym) * 100))
     threads = torch.get_num_threads()
     torch.set_num_threads(1)         # matrices this small: more threads only contend (8x slower on 2 cores)
     try:
-        return _fit_mlp(torch, fx, fy, hx, hy, vx, ym, train_x, train_y, val_x, val_y, seed, hidden, max_steps)
+        net, best_step, best = _fit_mlp(fit_xy, hold_xy, seed, hidden, max_steps)
+        with torch.no_grad():
+            pred = net(t((val_x - mu) / sd)).numpy() / 100 + ym
     finally:
         torch.set_num_threads(threads)
+    return {**_scores(pred, train_x, train_y, val_y), "best_step": best_step, "held_out_error_cm": best}
 
 
-def _fit_mlp(torch, fx, fy, hx, hy, vx, ym, train_x, train_y, val_x, val_y, seed, hidden, max_steps) -> dict:
+def _fit_mlp(fit_xy, hold_xy, seed: int, hidden: int, max_steps: int):
+    """(the net at its best held-out error, that step, that error in cm)."""
+    import torch
+    (fx, fy), (hx, hy) = fit_xy, hold_xy
     torch.manual_seed(seed)
-    net = torch.nn.Sequential(torch.nn.Linear(train_x.shape[1], hidden), torch.nn.ReLU(),
+    net = torch.nn.Sequential(torch.nn.Linear(fx.shape[1], hidden), torch.nn.ReLU(),
                               torch.nn.Linear(hidden, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, 2))
     opt = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-4)
     best, best_state, best_step = float("inf"), None, 0
@@ -99,15 +107,7 @@ def _fit_mlp(torch, fx, fy, hx, hy, vx, ym, train_x, train_y, val_x, val_y, seed
                 best, best_step = e, step
                 best_state = {k: v.clone() for k, v in net.state_dict().items()}
     net.load_state_dict(best_state)
-    with torch.no_grad():
-        pred = net(vx).numpy() / 100 + ym
-    err = np.hypot(*(pred - val_y).T)
-    base = np.hypot(*(train_y.mean(axis=0) - val_y).T)
-    spread = np.hypot(*(val_y - val_y.mean(axis=0)).T)
-    return {"val_error_cm": 100 * float(err.mean()), "val_error_cm_max": 100 * float(err.max()),
-            "mean_baseline_cm": 100 * float(base.mean()), "corner_spread_cm": 100 * float(spread.mean()),
-            "best_step": best_step, "held_out_error_cm": best, "train_episodes": int(len(train_x)),
-            "val_episodes": int(len(val_x)), "features": int(train_x.shape[1])}
+    return net, best_step, best
 
 
 def corner_dataset(encode, data: str, frame: int = 0) -> dict[str, tuple[np.ndarray, np.ndarray]]:

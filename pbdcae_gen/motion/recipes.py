@@ -61,8 +61,7 @@ _ROLL = "rollout --episodes {roll_episodes} --steps {steps} --threads {threads} 
 
 
 def _paper(variants) -> list[Step]:
-    steps = [Step("data", "data synth -o {d}/demos.h5 --episodes {episodes} --length {length} --seed 0 "
-                          "--preset {preset} --quiet", "demos.h5")]
+    steps = [_DATA]
     for v in variants:
         steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/demos.h5 -o {d}/runs/" + v
                           + " --epochs {paper_dcae_epochs} --frames-per-epoch {paper_dcae_frames}",
@@ -70,28 +69,12 @@ def _paper(variants) -> list[Step]:
         steps.append(Step(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{v} --data {{d}}/demos.h5 -o {{d}}/runs/{v}-lstm"
                           " --epochs {lstm_epochs} --batch-size {lstm_batch}", f"runs/{v}-lstm/lstm.pt",
                           resumable=True))
-    for v in variants:
-        steps.append(Step(f"rollout-{v}", _ROLL + f" --policy {{d}}/runs/{v}-lstm --backend {_backend(v)} "
-                          f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json"))
-    steps += _oracle("demos.h5", "{lstm_epochs}", "{lstm_batch}")
-    steps.append(Step("eval-lstm", "eval lstm " + " ".join(f"{{d}}/runs/{v}-lstm" for v in variants)
-                      + " --data {d}/demos.h5 -o {d}/eval-lstm --quiet", "eval-lstm/lstm.json"))
-    return steps
-
-
-def _oracle(data: str, epochs: str, batch: str) -> list[Step]:
-    """The diagnostic of issue 16: the same LSTM on the demonstrator's towel state (motion/oracle.py)."""
-    return [Step("lstm-oracle", _LSTM + f" --encoder oracle --data {{d}}/{data} -o {{d}}/runs/oracle-lstm "
-                 f"--epochs {epochs} --batch-size {batch}", "runs/oracle-lstm/lstm.pt", resumable=True),
-            Step("rollout-oracle", _ROLL + " --policy {d}/runs/oracle-lstm --backend oracle -o {d}/rollouts/oracle",
-                 "rollouts/oracle/rollouts.json")]
+    return steps + _tests(variants, "runs/{v}-lstm", "demos.h5", "{lstm_epochs}", "{lstm_batch}")
 
 
 def _beyond(variants) -> list[Step]:
-    steps = [Step("data", "data synth -o {d}/demos.h5 --episodes {episodes} --length {length} --seed 0 "
-                          "--preset {preset} --quiet", "demos.h5"),
-             Step("data-many", "data synth -o {d}/many.h5 --episodes {many} --val-every {many_val} "
-                               "--length {length} --seed 1 --preset {preset} --quiet", "many.h5")]
+    steps = [_DATA, Step("data-many", "data synth -o {d}/many.h5 --episodes {many} --val-every {many_val} "
+                                      "--length {length} --seed 1 --preset {preset} --quiet", "many.h5")]
     for v in variants:
         steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/demos.h5 -o {d}/runs/" + v
                           + " --epochs {dcae_epochs} --frames-per-epoch {dcae_frames}", f"runs/{v}/model.pt",
@@ -105,13 +88,27 @@ def _beyond(variants) -> list[Step]:
                           " --val-every 5", f"runs/{v}-many-lstm/lstm.pt", resumable=True))
         steps.append(Step(f"dagger-{v}", f"train dagger --policy {{d}}/runs/{v}-many-lstm --data {{d}}/many.h5 "
                           f"-o {{d}}/dagger/{v} --rounds {{rounds}} --episodes {{dagger_episodes}} "
-                          f"--epochs {{dagger_epochs}} --batch-size {{many_lstm_batch}} --backend {_backend(v)} --expert-mix 0.5 "
-                          f"--threads {{threads}} --quiet", f"dagger/{v}/dagger.json.done", resumable=True))
-    for v in variants:
-        steps.append(Step(f"rollout-{v}", _ROLL + f" --policy {{d}}/dagger/{v}/final --backend {_backend(v)} "
-                          f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json"))
-    steps += _oracle("many.h5", "{many_lstm_epochs}", "{many_lstm_batch}")
-    steps.append(Step("eval-lstm", "eval lstm " + " ".join(f"{{d}}/dagger/{v}/final" for v in variants)
+                          f"--epochs {{dagger_epochs}} --batch-size {{many_lstm_batch}} --backend {_backend(v)} "
+                          f"--expert-mix 0.5 --threads {{threads}} --quiet", f"dagger/{v}/dagger.json.done",
+                          resumable=True))
+    return steps + _tests(variants, "dagger/{v}/final", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}")
+
+
+_DATA = Step("data", "data synth -o {d}/demos.h5 --episodes {episodes} --length {length} --seed 0 "
+                     "--preset {preset} --quiet", "demos.h5")
+
+
+def _tests(variants, policy: str, oracle_data: str, oracle_epochs: str, oracle_batch: str) -> list[Step]:
+    """What both recipes end with: the closed loop of each policy (`policy`: its folder, {v} the
+    variant), the oracle diagnostic (motion/oracle.py) trained on `oracle_data`, and the paper's
+    open-loop test on the 75-scene set."""
+    steps = [Step(f"rollout-{v}", _ROLL + f" --policy {{d}}/{policy.format(v=v)} --backend {_backend(v)} "
+                  f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json") for v in variants]
+    steps += [Step("lstm-oracle", _LSTM + f" --encoder oracle --data {{d}}/{oracle_data} -o {{d}}/runs/oracle-lstm "
+                   f"--epochs {oracle_epochs} --batch-size {oracle_batch}", "runs/oracle-lstm/lstm.pt", resumable=True),
+              Step("rollout-oracle", _ROLL + " --policy {d}/runs/oracle-lstm --backend oracle -o {d}/rollouts/oracle",
+                   "rollouts/oracle/rollouts.json")]
+    steps.append(Step("eval-lstm", "eval lstm " + " ".join(f"{{d}}/{policy.format(v=v)}" for v in variants)
                       + " --data {d}/demos.h5 -o {d}/eval-lstm --quiet", "eval-lstm/lstm.json"))
     return steps
 

@@ -182,8 +182,8 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     if s.dagger:
         from .dagger import dagger_targets, load_visits, visit_files
         if s.dagger_rounds < 1 or not s.dagger_weight > 0 or not s.dagger_gripper_weight >= 0:
-            raise PbdcaeError(f"--dagger: needs dagger_rounds >= 1 and dagger_weight > 0 (got {s.dagger_rounds}, "
-                              f"{s.dagger_weight})")
+            raise PbdcaeError(f"--dagger: needs dagger_rounds >= 1, dagger_weight > 0 and dagger_gripper_weight >= 0 "
+                              f"(got {s.dagger_rounds}, {s.dagger_weight}, {s.dagger_gripper_weight})")
         visits = [(norm.encode(x[:-1]), norm.encode(dagger_targets(x, y, nf)))
                   for x, y in load_visits(visit_files(s.dagger, s.dagger_rounds), nf)]
     opt = torch.optim.Adam(model.parameters(), lr=s.lr)
