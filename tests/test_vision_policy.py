@@ -29,6 +29,7 @@ from pbdcae_gen.lstm.export import policy_arrays
 from pbdcae_gen.synth.script import synthesize_episode
 from pbdcae_gen.vision.checkpoint import load_checkpoint
 from pbdcae_gen.vision.export import model_to_bundle
+from pbdcae_gen.vision.motion_head import gripper_changes
 from pbdcae_gen.vision.train import TrainSettings, motion_targets, train
 
 
@@ -218,6 +219,34 @@ def test_motion_targets_are_the_next_event_pose_and_the_joints_ahead(rec_demos):
     assert np.array_equal(tg[0, :12], j[change]) and np.array_equal(tg[change - 1, :12], j[change])
     assert not np.array_equal(tg[change, :12], j[change])       # from the change on: the next one
     assert np.array_equal(tg[3, 12:], j[10]) and np.array_equal(tg[-1, 12:], j[-1])
+
+
+def test_held_target_skips_grasps_that_did_not_hold(rec_demos):
+    """--aux-target held: a closing reopened after less than a third of the longest hold is a miss;
+    before it the target is the grasp that held.  Literal episodes, then a recorded one."""
+    g = np.zeros(60, bool); g[12:14] = True; g[31:46] = True          # miss (2 steps), hold (15)
+    assert gripper_changes(g, "next").tolist() == [12, 14, 31, 46]
+    assert gripper_changes(g, "held").tolist() == [31, 46]
+    g[12:17] = True                                                    # held 5 of 15: a grasp too
+    assert gripper_changes(g, "held").tolist() == [12, 17, 31, 46]
+    g = np.zeros(30, bool); g[5:] = True                               # closed to the end
+    assert gripper_changes(g, "held").tolist() == [5]
+    assert gripper_changes(np.zeros(9, bool), "held").tolist() == []
+    with pytest.raises(PbdcaeError, match="aux_target 'later'"):
+        motion_targets(str(rec_demos), [], 7, "later")
+    with DemoFile(str(rec_demos)) as d:
+        for name in d.names():
+            j, closed = np.asarray(d.joints[name]), np.asarray(d.gripper[name]).reshape(-1) >= 0.5
+            runs = np.diff(np.r_[0, closed.astype(np.int8), 0])
+            starts, ends = np.flatnonzero(runs == 1), np.flatnonzero(runs == -1)
+            if len(starts) > 1 and (ends - starts).min() * 3 < (ends - starts).max():
+                break
+        else:
+            raise AssertionError("rec_demos (recovery rate 0.5) has no episode with a missed grasp")
+    held = motion_targets(str(rec_demos), [name], 7, "held")[0]
+    grasp = int(starts[np.argmax(ends - starts)])
+    assert np.array_equal(held[0, :12], j[grasp])                       # not the miss at starts[0]
+    assert not np.array_equal(motion_targets(str(rec_demos), [name], 7)[0][0, :12], j[grasp])
 
 
 def test_encoder_with_motion_head_resumes_exactly_and_stays_golden_exact(rec_demos, tmp_path):

@@ -9,6 +9,7 @@ from ..common.options import NONNEGATIVE, POSITIVE, SEED, THREADS, count, number
 from ..common.outputs import check_output
 from ..motion.readback import readback_runs
 from ..vision.config import PRESETS, VARIANTS
+from ..vision.motion_head import AUX_TARGETS
 from .hardware import _refuse_existing
 from .settings import settings_from
 
@@ -94,6 +95,9 @@ def register(groups: dict) -> None:
                    help="weight of a motion head on the features: the joints at the next gripper change and "
                         "--aux-ahead steps later, from the recording (0: reconstruction only, the paper)")
     p.add_argument("--aux-ahead", type=count(1, 100000), default=20, help="steps ahead of the motion head's second target")
+    p.add_argument("--aux-target", choices=AUX_TARGETS, default="next",
+                   help="the motion head's first target: the joints at the next gripper change (next), or at the "
+                        "next change skipping grasps the recording shows did not hold, reopened soon after (held)")
     p.add_argument("--dense-only", action="store_true",
                    help="with --init-from and --aux-weight: train FC1/FC2 for the motion head alone, the "
                         "convolutions frozen (their bits cached by the CPU encoder; no reconstruction)")

@@ -69,7 +69,7 @@ def _unpack(packed: np.ndarray, n: int) -> torch.Tensor:
 
 
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch",
-                     "init_from", "aux_weight", "aux_ahead", "dense_only")
+                     "init_from", "aux_weight", "aux_ahead", "aux_target", "dense_only")
 
 
 def train_dense(s) -> dict:
@@ -106,7 +106,7 @@ def _train_dense(s) -> dict:
         raise PbdcaeError(f"variant {s.variant!r}: expected 'pb', the variant of {s.init_from} (`dense_only`)")
     train_set = FrameDataset(s.data, "train", model.cfg.height, model.cfg.width, max_frames=s.frames_per_epoch,
                              ram_cache_bytes=0)
-    per_episode = motion_targets(s.data, train_set.names, s.aux_ahead)
+    per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target)
     mu, sd = target_normalization(per_episode)
     targets = torch.from_numpy(np.stack([(per_episode[e][t] - mu) / sd for e, t in train_set.index]).astype(np.float32))
     torch.manual_seed(s.seed)

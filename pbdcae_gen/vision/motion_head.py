@@ -4,20 +4,43 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 
 
-def motion_targets(data: str, names: list[str], ahead: int) -> list[np.ndarray]:
+AUX_TARGETS = ("next", "held")
+HELD_FRACTION = 1 / 3    # "held": a closing held < this x the episode's longest hold did not hold
+
+
+def gripper_changes(closed: np.ndarray, target: str) -> np.ndarray:
+    """Steps where the gripper command changes.  target "next": every change.  "held": without the
+    closings that did not hold (the gripper reopened after less than HELD_FRACTION of the episode's
+    longest closed run) and their reopenings, so that before a missed and retried grasp the target
+    is the grasp that held, not the miss.  Why a fraction of the longest hold: it needs no time
+    scale (a miss is held 2 of ~15 steps in short episodes, 9-14 of 130-200 in long ones)."""
+    edges = np.diff(np.r_[0, closed.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)     # closed on [start, end)
+    if target == "held" and len(starts) > 1:
+        keep = (ends - starts) >= HELD_FRACTION * (ends - starts).max()
+        starts, ends = starts[keep], ends[keep]
+    changes = np.concatenate([starts, ends])
+    return np.sort(changes[(changes > 0) & (changes < len(closed))])
+
+
+def motion_targets(data: str, names: list[str], ahead: int, target: str = "next") -> list[np.ndarray]:
     """Per episode (T, 2 * joints) float32: the joints at the next change of the gripper command
-    after each step (the last step's where none follows), and the joints `ahead` steps later
-    (clamped to the last step).  From the recording only."""
+    after each step (the last step's where none follows; `target` "held" skips grasps that did not
+    hold, gripper_changes), and the joints `ahead` steps later (clamped to the last step).  From the
+    recording only."""
+    if target not in AUX_TARGETS:
+        raise PbdcaeError(f"aux_target {target!r}: expected one of {', '.join(AUX_TARGETS)}")
     out = []
     with DemoFile(data) as demos:
         for n in names:
             j = np.asarray(demos.joints[n], np.float32)
             g = np.asarray(demos.gripper[n], np.float32).reshape(-1) >= 0.5
             t = len(j)
-            changes = np.flatnonzero(g[1:] != g[:-1]) + 1
+            changes = gripper_changes(g, target)
             # index of the first change strictly after each step, else the last step
             pos = np.searchsorted(changes, np.arange(t), side="right")
             nxt = np.append(changes, t - 1)[pos]

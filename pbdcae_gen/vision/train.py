@@ -53,7 +53,7 @@ from ..synth.scene import Demonstrator
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from",
-                     "foreground_weight", "aux_weight", "aux_ahead")
+                     "foreground_weight", "aux_weight", "aux_ahead", "aux_target")
 FOREGROUND_LEVELS = 20     # grey levels off the background that make a pixel foreground (sensor noise sigma <= 5)
 
 
@@ -102,6 +102,7 @@ class TrainSettings(RunSettings):
     foreground_weight: float = 0.0   # > 0: pixels off the scene's static background weigh 1 + this (foreground_mask)
     aux_weight: float = 0.0          # > 0: weight of the motion head's loss (motion_targets)
     aux_ahead: int = 20              # ... whose second target is the joints this many steps ahead
+    aux_target: str = "next"         # ... whose first is at the next gripper change; "held": skipping misses
     dense_only: bool = False         # motion/dense_tune.py: the dense layers alone, convolutions frozen
 
 
@@ -168,7 +169,7 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
     model = PBDCAE(cfg).to(d.device)
     params = list(model.parameters())
     if s.aux_weight > 0:
-        per_episode = motion_targets(s.data, train_set.names, s.aux_ahead)
+        per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target)
         mu, sd = target_normalization(per_episode)
         aux_targets = [torch.from_numpy(((e - mu) / sd).astype(np.float32)) for e in per_episode]
         aux = torch.nn.Linear(cfg.feature_size, len(mu)).to(d.device)
