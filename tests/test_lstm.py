@@ -403,3 +403,40 @@ def test_train_ensemble_end_to_end_and_its_refusals(tiny_runs, capsys):
         assert word in err and len(err.strip().splitlines()) == 1, err
     assert not any((root / e).exists() for e in ("e1", "e2", "e3"))
     assert main(argv + ["--force"]) == 0
+
+
+def test_train_ensemble_select_keeps_the_members_that_fold_most_on_validation_scenes(tiny_runs, capsys,
+                                                                                     monkeypatch):
+    """--select K: each run rolled out on the validation scenes (rollout seed --select-seed), the K
+    best merged (ties: the earlier run), selection.json beside lstm.pt; refusals are one line."""
+    from pbdcae_gen.motion import select as select_mod
+    root, data = tiny_runs
+    runs = []
+    for seed in (1, 2, 3):
+        train_lstm(_lstm_settings(root, data, "pb", f"sel-m{seed}", epochs=1, seed=seed))
+        runs.append(str(root / f"sel-m{seed}"))
+    out = root / "sel"
+    argv = ["train", "ensemble", *runs, "-o", str(out), "--select", "2", "--select-episodes", "2", "--steps", "6",
+            "--select-seed", "7", "--backend", "golden", "--quiet"]
+    assert main(argv) == 0                             # real rollouts: the tiny runs fold nothing, so a tie
+    sel = json.loads((out / "selection.json").read_text())
+    assert [c["successes"] for c in sel["candidates"]] == [0, 0, 0] and sel["seed"] == 7
+    assert sel["members"] == [os.path.abspath(r) for r in runs[:2]]
+    assert [m["run"] for m in torch.load(out / "lstm.pt", weights_only=True)["meta"]["members"]] == sel["members"]
+    seen = []
+
+    def scripted(pol, episodes, seed, steps, *a, **k):       # validation successes 1, 3, 2 for the three runs
+        seen.append(seed)
+        return {"successes": [1, 3, 2][len(seen) - 1]}
+    monkeypatch.setattr(select_mod, "rollout", scripted)
+    assert main(argv + ["--force"]) == 0 and seen == [7, 7, 7]
+    sel = json.loads((out / "selection.json").read_text())
+    assert sel["members"] == [os.path.abspath(r) for r in runs[1:]]        # 3 and 2 kept, in the runs' order
+    capsys.readouterr()
+    for bad, word in ((argv[:-9] + ["--select", "3", "--force"], "select 3: expected 2 to 2"),
+                      ([*argv[:2], runs[0], runs[0], runs[1], "-o", str(root / "e4"), "--select", "2"], "named twice"),
+                      (argv, "already exists")):
+        assert main(bad) == 2, bad
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1, err
+    assert not (root / "e4").exists()

@@ -26,9 +26,18 @@ def cmd_train_lstm(args) -> None:
 
 def cmd_train_ensemble(args) -> None:
     from ..lstm.ensemble import merge_runs   # lazy: it loads torch
+    from ..motion.select import select_and_merge   # lazy: it loads torch
     check_output(args.output, list(args.members))
     with output_folder(args.output, "ensemble"):
-        r = merge_runs(args.members, args.output, force=args.force)
+        if args.select:
+            r = select_and_merge(args.members, args.output, args.select, episodes=args.select_episodes,
+                                 seed=args.select_seed, steps=args.steps, backend=args.backend, force=args.force,
+                                 echo=None if args.quiet else print)
+        else:
+            r = merge_runs(args.members, args.output, force=args.force)
+    if args.select:
+        print(f"kept {len(r['chosen'])} of {len(args.members)} by closed loop on {args.select_episodes} validation "
+              f"scenes (rollout seed {args.select_seed}): " + ", ".join(r["chosen"]))
     print(f"{args.output}: an ensemble of {r['members']} LSTMs as one of {r['layers']} layers x {r['hidden']} "
           f"units (block-diagonal; its prediction is the members' mean)")
 
@@ -138,6 +147,15 @@ def register(groups: dict) -> None:
                                        "prediction is their mean; every runtime runs it unchanged")
     p.add_argument("members", nargs="+", metavar="RUN", help="train lstm runs (or lstm.pt files), 2 to 16")
     p.add_argument("-o", "--output", required=True, help="the ensemble's folder (lstm.pt)")
+    p.add_argument("--select", type=count(2, 16), default=0,
+                   help="merge only the K runs that fold most often on validation scenes (selection.json)")
+    p.add_argument("--select-episodes", type=count(1, 100000), default=50, help="validation scenes per run")
+    p.add_argument("--select-seed", type=SEED, default=100,
+                   help="rollout seed of the validation scenes (report the ensemble on another seed)")
+    p.add_argument("--steps", type=count(2, 100000), default=480, help="steps per validation rollout")
+    p.add_argument("--backend", default="cpu", choices=["torch", "golden", "cpu", "oracle"],
+                   help="encoder backend of the validation rollouts (oracle for --encoder oracle runs)")
+    p.add_argument("--quiet", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing ensemble")
     p.set_defaults(func=cmd_train_ensemble)
 
