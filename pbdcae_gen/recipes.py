@@ -15,8 +15,10 @@ still misses the grasp, because its 64 features barely hold the towel corner
 reconstruction (the joints at the next gripper change and 20 steps ahead, from the recording
 only), then its dense layers for the motion head alone (--dense-only) on 3,000 short
 demonstrations, the LSTM with first-step feature normalization and the gripper events
-weighted, trained with `members` seeds (4 at full scale) merged into one LSTM that predicts
-their mean (train ensemble: on the oracle 36/50 and 42/50 where its members fold 15-38/50); it ends with the
+weighted, trained with `members` seeds (6 at full scale), of which the `select` (4) that fold
+most on 50 validation scenes (rollout seed 100) are merged into one LSTM that predicts their
+mean (train ensemble --select; on the oracle 45/50 and 49/50 on two test scene sets, where the
+members fold 15-41/50 and all four seeds merged 36/50 and 42/50); it ends with the
 corner read-back on 2,000 new scenes and the best PB policy as a policy pack (policy/).
 All end with the same closed-loop test (50 new scenes) and the paper's open-loop test on the
 75-scene set's validation episodes.
@@ -57,14 +59,14 @@ SCALES = {
                  lstm_epochs=100, lstm_batch=8, many_lstm_epochs=40, many_lstm_batch=32,
                  rounds=2, dagger_episodes=50, dagger_epochs=10, roll_episodes=50, steps=480, threads=1,
                  recovery_rate=0.3, aux_weight=0.1, vis_epochs=2, vis_frames=12000, scenes=2000,
-                 dense_epochs=4, dense_frames=0, short=3000, members=4),
+                 dense_epochs=4, dense_frames=0, short=3000, members=6, select=4),
     "ci": dict(preset="tiny", episodes=6, length=40, many=9, many_val=3,
                dcae_epochs=1, dcae_frames=64, tune_epochs=1, tune_frames=64, dcae_batch=16,
                paper_dcae_epochs=1, paper_dcae_frames=64,
                lstm_epochs=2, lstm_batch=2, many_lstm_epochs=2, many_lstm_batch=4,
                rounds=1, dagger_episodes=2, dagger_epochs=1, roll_episodes=2, steps=30, threads=1,
                recovery_rate=0.5, aux_weight=0.1, vis_epochs=1, vis_frames=64, scenes=15,
-               dense_epochs=1, dense_frames=64, short=6, members=2),
+               dense_epochs=1, dense_frames=64, short=6, members=3, select=2),
 }
 
 _DCAE = ("train dcae --variant {v} --preset {preset} --batch-size {dcae_batch} --lr-schedule cosine --lr-min 1e-5 "
@@ -109,17 +111,22 @@ def _beyond(variants, scale: dict) -> list[Step]:
 
 # the LSTM of the vision recipe (docs/reproduction.md, "Issue 21": on the oracle with recovery data
 # the paper's recipe, --event-weight and --head residual folded 0/50, this 15-38/50 by seed (0-3);
-# an ensemble of `members` seeds (train ensemble) 36/50)
+# an ensemble of `members` seeds (train ensemble) 36/50; the 4 of 6 that fold most on validation
+# scenes, train ensemble --select 4: 45/50 and 49/50 on two test scene sets, section 8)
 VISION_MOTION = "--feature-norm first --event-weight 4"
 
 
-def _ensemble(name: str, train: str, folder: str, members: int) -> list[Step]:
-    """`members` LSTM runs of one recipe, seeds 0..members-1 (train: the `train lstm` arguments
-    without -o and --seed), merged into `folder` (train ensemble: one LSTM, the members' mean)."""
+def _ensemble(name: str, train: str, folder: str, scale: dict, backend: str) -> list[Step]:
+    """scale["members"] LSTM runs of one recipe, seeds 0..members-1 (train: the `train lstm`
+    arguments without -o and --seed), of which the scale["select"] that fold most on validation
+    scenes (rollout seed 100; the recipe reports seed 0; `backend`: their encoder) are merged into
+    `folder` (train ensemble --select: one LSTM, the members' mean)."""
+    members = scale["members"]
     steps = [Step(f"{name}-s{k}", train + f" -o {{d}}/{folder}-s{k} --seed {k}", f"{folder}-s{k}/lstm.pt",
                   resumable=True) for k in range(members)]
     steps.append(Step(name, "train ensemble " + " ".join(f"{{d}}/{folder}-s{k}" for k in range(members))
-                      + f" -o {{d}}/{folder}", f"{folder}/lstm.pt"))
+                      + f" -o {{d}}/{folder} --select {{select}} --select-episodes {{roll_episodes}} --select-seed 100"
+                        f" --steps {{steps}} --backend {backend} --quiet", f"{folder}/lstm.pt"))
     return steps
 
 
@@ -146,9 +153,9 @@ def _vision(variants, scale: dict) -> list[Step]:
                               "runs/pb-dense/model.pt", resumable=True))
         steps += _ensemble(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{encoder} --data {{d}}/many.h5 "
                            f"--epochs {{many_lstm_epochs}} --batch-size {{many_lstm_batch}} --val-every 5 "
-                           f"{VISION_MOTION}", f"runs/{v}-lstm", scale["members"])
+                           f"{VISION_MOTION}", f"runs/{v}-lstm", scale, _backend(v))
     steps += _tests(variants, "runs/{v}-lstm", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}",
-                    VISION_MOTION, scale["members"])
+                    VISION_MOTION, scale)
     steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}" for v in variants)
                       + (" {d}/runs/pb-dense" if "pb" in variants else "")
                       + " --data {d}/scenes.h5 --probe both -o {d}/readback", "readback/readback.json"))
@@ -162,17 +169,17 @@ _DATA = Step("data", "data synth -o {d}/demos.h5 --episodes {episodes} --length 
 
 
 def _tests(variants, policy: str, oracle_data: str, oracle_epochs: str, oracle_batch: str,
-           motion: str = "", members: int = 1) -> list[Step]:
+           motion: str = "", ensemble: dict | None = None) -> list[Step]:
     """What every recipe ends with: the closed loop of each policy (`policy`: its folder, {v} the
     variant), the oracle diagnostic (synth/oracle.py) trained on `oracle_data` with the recipe's
-    LSTM options `motion` (an ensemble of `members` seeds where the policies are one), and the
+    LSTM options `motion` (an ensemble chosen as _ensemble does where `ensemble`, the scale, is given), and the
     paper's open-loop test on the 75-scene set."""
     steps = [Step(f"rollout-{v}", _ROLL + f" --policy {{d}}/{policy.format(v=v)} --backend {_backend(v)} "
                   f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json") for v in variants]
     oracle = _LSTM + f" --encoder oracle --data {{d}}/{oracle_data} --epochs {oracle_epochs} --batch-size {oracle_batch}" \
         + (f" {motion}" if motion else "")
-    if members > 1:
-        steps += _ensemble("lstm-oracle", oracle, "runs/oracle-lstm", members)
+    if ensemble:
+        steps += _ensemble("lstm-oracle", oracle, "runs/oracle-lstm", ensemble, "oracle")
     else:
         steps.append(Step("lstm-oracle", oracle + " -o {d}/runs/oracle-lstm", "runs/oracle-lstm/lstm.pt",
                           resumable=True))
@@ -197,7 +204,7 @@ RECIPES = {"paper": _paper, "beyond-paper": _beyond, "vision": _vision}
 DESCRIPTIONS = {
     "paper": "the paper's recipe on 50 training scenes (docs/reproduction.md)",
     "beyond-paper": "issue 16: 400 training scenes, the encoder fine-tuned on them, DAgger with the scripted operator",
-    "vision": "issue 21: recoveries, the encoder with a motion head, an ensemble of 4 LSTM seeds; read-back and a policy pack",
+    "vision": "issue 21: recoveries, the encoder with a motion head, the 4 of 6 LSTM seeds that fold most on validation scenes merged; read-back and a policy pack",
 }
 
 

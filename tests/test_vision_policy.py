@@ -318,12 +318,15 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     run = open_lstm_run(str(out / "runs" / "pb-lstm"))
     assert run.encoder_path.endswith("pb-dense/model.pt")
     assert json.loads((out / "runs" / "pb-dense" / "run.json").read_text())["dense_only"] is True
-    for k in range(2):                  # the ci scale's ensembles: 2 members, seeds 0 and 1
+    for k in range(3):                  # the ci scale's ensembles: 2 of 3 seeds kept by validation rollouts
         oracle_run = json.loads((out / "runs" / f"oracle-lstm-s{k}" / "run.json").read_text())
         assert oracle_run["event_weight"] == 4.0 and oracle_run["feature_norm"] == "first" and oracle_run["seed"] == k
     for v in ("oracle", "pb"):
         ens = torch.load(out / "runs" / f"{v}-lstm" / "lstm.pt", weights_only=True)
-        assert [os.path.basename(m["run"]) for m in ens["meta"]["members"]] == [f"{v}-lstm-s0", f"{v}-lstm-s1"]
+        kept = [os.path.basename(m["run"]) for m in ens["meta"]["members"]]
+        sel = json.loads((out / "runs" / f"{v}-lstm" / "selection.json").read_text())
+        assert len(kept) == 2 and set(kept) <= {f"{v}-lstm-s{k}" for k in range(3)} and sel["seed"] == 100
+        assert [os.path.basename(c["run"]) for c in sel["candidates"]] == [f"{v}-lstm-s{k}" for k in range(3)]
         assert ens["dims"]["hidden"] == 2 * ens["meta"]["member_hidden"]
     rb = json.loads((out / "readback" / "readback.json").read_text())
     assert {r["probe"] for r in rb["results"]} == {"ridge", "mlp"} and len(rb["results"]) == 4
