@@ -7,7 +7,10 @@ Reads host/lstm.npz of an exported project (docs/format.md, 'Policy files'):
     fc_w (D, H), fc_b (D,)          y = fc_w h + fc_b
     out_mean, out_std, out_residual (D,), optional: x_{t+1} = out_residual * x_t + y * out_std + out_mean
                                   (absent: the paper's x_{t+1} = y * norm_std + norm_mean)
-    feature_scale, feature_shift  (F,)   the encoder's host affine
+    feature_scale, feature_shift  (E,)   the encoder's host affine (E = F unless projected)
+    feature_proj_w (F, E), feature_proj_b (F,), optional: the LSTM's features are
+                                  feature_proj_w f + feature_proj_b of the encoder's E features f
+                                  (train lstm --feature-head: the encoder's motion head)
     policy_json                   a JSON string (sizes, names, input frame, encoder hash)
 
 All arithmetic is float32, as on the board.
@@ -50,6 +53,13 @@ class LstmRuntime:
         self.mean, self.std = f32("norm_mean"), f32("norm_std")
         self.fc_w, self.fc_b = f32("fc_w"), f32("fc_b")
         self.feature_scale, self.feature_shift = f32("feature_scale"), f32("feature_shift")
+        proj = [k for k in ("feature_proj_w", "feature_proj_b") if k in arrays]
+        if len(proj) == 1:
+            other = ({"feature_proj_w", "feature_proj_b"} - set(proj)).pop()
+            raise LstmFileError(f"{where}: field '{other}' missing (the feature projection needs both)")
+        self.proj = (f32("feature_proj_w"), f32("feature_proj_b")) if proj else None
+        # what the encoder gives: the projection's input width, else the LSTM's own feature count
+        self.encoder_features = int(self.info.get("encoder_features", self.info["features"]))
         head = [k for k in ("out_mean", "out_std", "out_residual") if k in arrays]
         if head and len(head) != 3:
             missing = [k for k in ("out_mean", "out_std", "out_residual") if k not in arrays]
@@ -78,9 +88,15 @@ class LstmRuntime:
 
     def _check_shapes(self) -> None:
         d, h, nf = self.dim, self.hidden, int(self.info["features"])
+        ne = self.encoder_features
         checks = [("norm_mean", self.mean, (d,)), ("norm_std", self.std, (d,)), ("fc_w", self.fc_w, (d, h)),
-                  ("fc_b", self.fc_b, (d,)), ("feature_scale", self.feature_scale, (nf,)),
-                  ("feature_shift", self.feature_shift, (nf,))]
+                  ("fc_b", self.fc_b, (d,)), ("feature_scale", self.feature_scale, (ne,)),
+                  ("feature_shift", self.feature_shift, (ne,))]
+        if self.proj is not None:
+            checks += [("feature_proj_w", self.proj[0], (nf, ne)), ("feature_proj_b", self.proj[1], (nf,))]
+        elif ne != nf:
+            raise LstmFileError(f"{self.where}: policy_json encoder_features {ne} differs from features {nf} "
+                                f"without a feature projection")
         if self.head is not None:
             checks += [(k, v, (d,)) for k, v in zip(("out_mean", "out_std", "out_residual"), self.head)]
         for l, (w_ih, w_hh, b_ih, b_hh) in enumerate(self.cells):
@@ -96,6 +112,13 @@ class LstmRuntime:
             raise LstmFileError(f"{self.where}: norm_std must be positive")
         if self.head is not None and not (np.all(self.head[1] > 0) and np.all(np.isin(self.head[2], (0.0, 1.0)))):
             raise LstmFileError(f"{self.where}: out_std must be positive and out_residual 0 or 1")
+
+    def project(self, f: np.ndarray) -> np.ndarray:
+        """The encoder's features -> the LSTM's (the projection where the file has one)."""
+        f = np.asarray(f, np.float32)
+        if self.proj is None:
+            return f
+        return (self.proj[0] @ f + self.proj[1]).astype(np.float32)
 
     def reset(self) -> None:
         """Zero state: call between episodes."""

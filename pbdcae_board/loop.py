@@ -38,7 +38,7 @@ class BoardPolicy:
         t0 = time.perf_counter()
         x_in = self.preprocess(frame)
         t1 = time.perf_counter()
-        f = self.encode(x_in)
+        f = self.lstm.project(self.encode(x_in))        # identity unless the policy projects its features
         t2 = time.perf_counter()
         x = np.concatenate([np.asarray(f, np.float32), np.asarray(joints, np.float32).reshape(-1),
                             np.float32([gripper])])

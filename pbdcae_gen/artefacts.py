@@ -157,9 +157,10 @@ def lstm_encoder_path(path: str | Path) -> str:
 def check_pair(run: str, payload: dict, encoder, encoder_hash: str) -> None:
     """The LSTM of `run` was trained on exactly this encoder."""
     rec = payload["encoder"]
-    if int(payload["dims"]["features"]) != encoder.cfg.feature_size:
-        raise PbdcaeError(f"{run}: the LSTM expects {payload['dims']['features']} features, the encoder "
-                          f"gives {encoder.cfg.feature_size}")
+    proj = rec.get("projection")
+    wants = int(payload["dims"]["features"]) if proj is None else int(np.asarray(proj["weight"]).shape[1])
+    if wants != encoder.cfg.feature_size:
+        raise PbdcaeError(f"{run}: the LSTM expects {wants} features, the encoder gives {encoder.cfg.feature_size}")
     scale, shift = encoder.fcs[-1].host_affine()
     if not (np.array_equal(np.asarray(rec["affine_scale"]), scale.numpy())
             and np.array_equal(np.asarray(rec["affine_shift"]), shift.numpy())):

@@ -276,6 +276,63 @@ def test_encoder_with_motion_head_resumes_exactly_and_stays_golden_exact(rec_dem
         assert np.array_equal(ints[k], run_encoder(bundle, frames[k])["fc2"])
 
 
+def test_feature_head_projects_the_features_in_training_and_on_every_runtime(rec_demos, tmp_path, capsys):
+    """train lstm --feature-head: the LSTM's features are the encoder's motion head applied to its own
+    (24: 12 joints at the next gripper change, 12 ahead); the host applies the same map
+    (golden/lstm.py project) on every backend and in a policy pack; bad uses are one line."""
+    from pbdcae_gen.motion.train import load_sequences
+    from pbdcae_gen.runtime.policy import Policy
+    enc, plain = tmp_path / "enc", tmp_path / "plain"
+    base = dict(data=str(rec_demos), variant="pb", preset="tiny", epochs=1, batch_size=8, frames_per_epoch=32,
+                val_frames=8, device="cpu", progress=False, threads=1)
+    train(TrainSettings(output=str(enc), aux_weight=1.0, **base))
+    train(TrainSettings(output=str(plain), **base))
+    train_lstm(LstmSettings(encoder=str(enc), data=str(rec_demos), output=str(tmp_path / "lstm"), epochs=1,
+                            batch_size=2, device="cpu", progress=False, feature_head=True))
+    _, _, payload = load_checkpoint(str(enc), with_payload=True)
+    w, b = (payload["train_state"]["aux_head"][k].numpy() for k in ("weight", "bias"))
+    run = open_lstm_run(str(tmp_path / "lstm"))
+    rec = run.payload["encoder"]
+    assert np.array_equal(np.asarray(rec["projection"]["weight"]), w) and run.payload["dims"]["features"] == 24
+    rt = LstmRuntime(run.host_arrays())
+    nfe = load_checkpoint(str(enc))[0].cfg.feature_size          # the tiny preset's features
+    assert rt.encoder_features == nfe == w.shape[1] and rt.proj is not None
+    f = np.random.default_rng(0).normal(size=nfe).astype(np.float32)
+    assert np.allclose(rt.project(f), w @ f + b, atol=1e-5)
+    # the runtime's LSTM input at step 0 of a recorded episode is the training sequence's
+    _, _, split = load_sequences(str(enc), str(rec_demos), False, True)
+    name, seq = split["train"][0]
+    with DemoFile(str(rec_demos)) as d:
+        frame, joints, grip = d.frames(name, slice(0, 1))[0], d.joints[name][0], float(np.asarray(d.gripper[name]).reshape(-1)[0])
+    for backend in ("golden", "cpu", "torch"):
+        pol = Policy.from_run(str(tmp_path / "lstm"), backend)
+        pol.reset()
+        pol.step(np.asarray(frame), joints, grip)
+        assert np.allclose(pol.last_input, seq[0], atol=1e-4), backend
+    pack = tmp_path / "pack"
+    assert main(["export", str(tmp_path / "lstm"), "-o", str(pack), "--format", "policy"]) == 0
+    assert main(["rollout", "--policy", str(pack), "--backend", "golden", "--episodes", "1", "--steps", "5",
+                 "--quiet"]) == 0
+    with np.load(pack / "host" / "lstm.npz") as z:
+        arrays = dict(z)
+    assert np.array_equal(arrays["feature_proj_w"], w)
+    with pytest.raises(LstmFileError, match="'feature_proj_b' missing"):
+        LstmRuntime({k: v for k, v in arrays.items() if k != "feature_proj_b"})
+    capsys.readouterr()
+    for encoder, word in ((str(plain), "has no motion head"), ("oracle", "no image features to project")):
+        out = tmp_path / f"bad-{os.path.basename(encoder)}"
+        assert main(["train", "lstm", "--encoder", encoder, "--data", str(rec_demos), "-o", str(out),
+                     "--epochs", "1", "--feature-head", "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
+    # members with and without the projection do not merge
+    train_lstm(LstmSettings(encoder=str(enc), data=str(rec_demos), output=str(tmp_path / "noproj"), epochs=1,
+                            batch_size=2, device="cpu", progress=False))
+    assert main(["train", "ensemble", str(tmp_path / "lstm"), str(tmp_path / "noproj"), "-o",
+                 str(tmp_path / "ens")]) == 2
+    assert "feature projection" in capsys.readouterr().err and not (tmp_path / "ens").exists()
+
+
 def test_policy_pack_rolls_out_exports_and_deploys(rec_demos, tmp_path, capsys):
     """export RUN --format policy: bundle + host/ only; rollout/run take it on every backend it can run,
     export makes its HLS project with those host files, deploy takes that; bad uses are one line."""

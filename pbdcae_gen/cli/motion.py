@@ -113,6 +113,9 @@ def register(groups: dict) -> None:
                    help="an auxiliary head on the top LSTM state predicts the joints and gripper of the next K "
                         "steps (action chunk, training only; 0: none)")
     p.add_argument("--chunk-weight", type=NONNEGATIVE, default=1.0, help="... its loss weight")
+    p.add_argument("--feature-head", action="store_true",
+                   help="the LSTM's features are the encoder's motion head's outputs (train dcae --aux-weight), a "
+                        "fixed linear map of its features that the host applies (docs/training.md)")
     p.add_argument("--init-from", help="start from this LSTM run's weights and normalization (same encoder)")
     p.add_argument("--val-every", type=count(1, 1_000_000), default=10, help="multi-step validation every N epochs")
     p.add_argument("--device", default="auto")

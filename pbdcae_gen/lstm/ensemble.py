@@ -81,6 +81,12 @@ def merge_runs(runs: list[str], output: str, force: bool = False) -> dict:
         if pay["encoder"].get("hash") != pay0["encoder"].get("hash"):
             raise PbdcaeError(f"{r}: trained on another encoder (hash {pay['encoder'].get('hash')}, "
                               f"{runs[0]} has {pay0['encoder'].get('hash')}); an ensemble shares one encoder")
+        p, p0 = pay["encoder"].get("projection"), pay0["encoder"].get("projection")
+        if (p is None) != (p0 is None) or (p is not None and not (torch.equal(torch.as_tensor(p["weight"]),
+                                                                              torch.as_tensor(p0["weight"]))
+                                                                  and torch.equal(torch.as_tensor(p["bias"]),
+                                                                                  torch.as_tensor(p0["bias"])))):
+            raise PbdcaeError(f"{r}: its feature projection (train lstm --feature-head) differs from {runs[0]}'s")
         if pay["dims"] != pay0["dims"]:
             raise PbdcaeError(f"{r}: dims {pay['dims']} differ from {runs[0]}'s {pay0['dims']}")
         if not _same_normalizer(norm, norm0):

@@ -20,6 +20,10 @@ def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
     if norm.is_residual:       # train lstm --output residual (lstm/model.py); absent: the paper's head
         arrays.update(out_mean=norm.out_mean.astype(np.float32), out_std=norm.out_std.astype(np.float32),
                       out_residual=norm.residual.astype(np.float32))
+    proj = encoder.get("projection")
+    if proj is not None:      # train lstm --feature-head: golden/lstm.py LstmRuntime.project
+        arrays["feature_proj_w"] = np.asarray(proj["weight"], np.float32)
+        arrays["feature_proj_b"] = np.asarray(proj["bias"], np.float32)
     for l in range(int(dims["layers"])):
         arrays[f"w_ih_{l}"] = sd[f"lstms.{l}.weight_ih_l0"]
         arrays[f"w_hh_{l}"] = sd[f"lstms.{l}.weight_hh_l0"]
@@ -29,6 +33,9 @@ def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
             "joint_unit": "degree", "gripper_range": "0 open .. 1 closed",
             "input": {"height": int(encoder["height"]), "width": int(encoder["width"]), "channels": "RGB uint8"},
             "encoder_hash": encoder["hash"], "encoder_variant": encoder["variant"],
+            **({"encoder_features": int(np.asarray(proj["weight"]).shape[1]),
+                "feature_projection": "features = feature_proj_w f + feature_proj_b of the encoder's features f"}
+               if proj is not None else {}),
             "normalization": "z = (x - norm_mean) / norm_std, x = [features, joints (deg), gripper]",
             "output": ("x_next = out_residual * x + y * out_std + out_mean" if norm.is_residual
                        else "x_next = y * norm_std + norm_mean")}

@@ -88,7 +88,8 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
     recorded = None
     for r in runs:
         model, norm, payload = load_lstm(r)
-        _, _, split = load_sequences(payload["encoder"]["run"], data, progress)
+        _, _, split = load_sequences(payload["encoder"]["run"], data, progress,
+                                     payload["encoder"].get("projection") or False)
         nf = int(payload["dims"]["features"])
         val = [x for _, x in split["val"]]
         names = [n for n, _ in split["val"]]

@@ -53,7 +53,7 @@ RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "al
                      "hidden", "layers", "clip", "init", "joint_norm", "init_from", "dagger", "dagger_rounds",
                      "dagger_weight", "dagger_gripper_weight", "head", "feature_norm", "event_weight",
                      "event_window", "feature_weight", "gripper_weight", "gripper_lead",
-                     "binary_gripper", "chunk", "chunk_weight")
+                     "binary_gripper", "chunk", "chunk_weight", "feature_head")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm.model.Normalizer)
 HEADS = ("absolute", "residual")      # the output head (lstm/model.py)
@@ -89,6 +89,7 @@ class LstmSettings(RunSettings):
     binary_gripper: bool = False     # the multi-step loss feeds back the gripper as 0/1 (losses.BinaryGripper)
     chunk: int = 0                   # Lc: an auxiliary head predicts the motor part of the next `chunk` steps (losses.ChunkHead)
     chunk_weight: float = 1.0        # ... its weight in L
+    feature_head: bool = False       # the LSTM sees the encoder's motion head's outputs, not its features (feature_projection)
 
 
 def oracle_encoder_record(height: int, width: int) -> dict:
@@ -152,9 +153,34 @@ def encoder_record(run: str, model, meta: dict) -> dict:
             "features": model.cfg.feature_size, "affine_scale": scale.clone(), "affine_shift": shift.clone()}
 
 
-def load_sequences(encoder_run: str, data: str, progress: bool = True):
+def feature_projection(encoder_run: str, model) -> dict:
+    """train lstm --feature-head: the encoder run's motion head (train dcae --aux-weight, its train
+    state), a linear map of the 64 features to what the recording says the arm does next (the
+    joints at the next gripper change and some steps ahead, normalized), as the LSTM's features.
+    Why: the features hold the grasped corner linearly to ~2.2 cm (a ridge probe on 1,600
+    scenes), but the LSTM, fit on 400 scenes, must find that direction among 64 by itself; the
+    head was fit on the encoder's own (more) scenes.  It is a fixed linear map: the host runs it
+    before the LSTM (golden/lstm.py LstmRuntime.project), so the encoder and its hardware are
+    unchanged."""
+    _, _, payload = load_checkpoint(encoder_run, with_payload=True)
+    ts = payload.get("train_state")
+    head = ts.get("aux_head") if isinstance(ts, dict) else None
+    if not isinstance(head, dict) or "weight" not in head or "bias" not in head:
+        raise PbdcaeError(f"feature_head True: {encoder_run} has no motion head in its checkpoint (train it with "
+                          f"`aux_weight` > 0, or `dense_only`)")
+    w, b = head["weight"].detach().float().cpu(), head["bias"].detach().float().cpu()
+    if w.ndim != 2 or w.shape[1] != model.cfg.feature_size or b.shape != (w.shape[0],):
+        raise PbdcaeError(f"feature_head True: {encoder_run}'s motion head has shape {tuple(w.shape)}, expected "
+                          f"(outputs, {model.cfg.feature_size})")
+    return {"weight": w.clone(), "bias": b.clone(), "source": f"motion head of {os.path.abspath(encoder_run)}"}
+
+
+def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False):
     """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
-    encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py)."""
+    encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py).
+    feature_head: True, or a record's projection: the features projected (feature_projection)."""
+    if feature_head and encoder_run == oracle.ORACLE:
+        raise PbdcaeError("feature_head True: the oracle has no image features to project (`encoder` oracle)")
     if encoder_run == oracle.ORACLE:
         with DemoFile(data) as demos:
             feats = oracle.dataset_features(demos)
@@ -165,10 +191,17 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True):
     else:
         model, meta = load_checkpoint(encoder_run)
         feats = extract(model, data, progress=progress)
+        proj = None
+        if feature_head:
+            proj = feature_projection(encoder_run, model) if feature_head is True else feature_head
+            w, b = np.asarray(proj["weight"], np.float32), np.asarray(proj["bias"], np.float32)
+            feats = {n: (f.astype(np.float32) @ w.T + b).astype(np.float32) for n, f in feats.items()}
         with DemoFile(data) as demos:
             split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
                      for s in ("train", "val")}
         record, nf = encoder_record(encoder_run, model, meta), model.cfg.feature_size
+        if proj is not None:
+            record["projection"], nf = proj, int(np.asarray(proj["weight"]).shape[0])
     if not split["train"]:
         raise PbdcaeError(f"{data}: no training episodes")
     return record, nf, split
@@ -233,7 +266,7 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     ckpt = os.path.join(s.output, "lstm.pt")
     settings = asdict(s)
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
-    encoder, nf, split = load_sequences(s.encoder, s.data, s.progress)
+    encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head)
     if s.gripper_lead < 0:
         raise PbdcaeError(f"gripper_lead {s.gripper_lead}: expected >= 0 steps")
     train_seqs = [lead_closings(x, s.gripper_lead) for _, x in split["train"]]

@@ -76,7 +76,7 @@ def _check_lstm_fits(where: str, bundle, lstm: LstmRuntime) -> None:
             not np.array_equal(bundle.affine_shift.astype(np.float32), lstm.feature_shift):
         raise PbdcaeError(f"{where}: host/lstm.npz feature_scale/feature_shift differ from the encoder "
                           f"bundle's host affine (encoder and LSTM from different trainings)")
-    if bundle.feature_size != int(lstm.info["features"]):
+    if bundle.feature_size != lstm.encoder_features:
         raise PbdcaeError(f"{where}: encoder gives {bundle.feature_size} features, the LSTM expects "
                           f"{lstm.info['features']}")
 
