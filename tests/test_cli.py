@@ -44,8 +44,8 @@ def test_init_export_csim(tmp_path):
     assert rc == 0, err
     assert "estimate" in out and "conv2       7     5" in out
     for f in ("run_hls.tcl", "README.md", "project.json", "bundle.pbb", "src/pbdcae_encoder.cpp",
-              "src/layers.cpp", "src/config.h", "src/weights/fc1_weights.inc",
-              "src/weights/fc1_thresholds.inc", "src/weights/fc2_weights.inc", "src/kernels/mvau.h", "tb/tb_main.cpp", "tb/vectors/index.txt"):
+              "src/layers.cpp", "src/config.h", "src/weights/fc1_rom.h", "src/weights/fc1_pe0.inc",
+              "src/weights/fc1_thresholds.inc", "src/weights/fc2_rom.h", "src/weights/fc2_pe0.inc", "src/kernels/mvau.h", "tb/tb_main.cpp", "tb/vectors/index.txt"):
         assert (tmp_path / "build/hls" / f).is_file(), f
     tcl = (tmp_path / "build/hls/run_hls.tcl").read_text()
     assert "xczu9eg-ffvb1156-2-e" in tcl and "csynth_design" in tcl and "export_design -format ip_catalog" in tcl

@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from pbdcae_gen.hls import kinds, planner, resources as R
+from pbdcae_gen.hls import dataflow, kinds, planner, resources as R
 from pbdcae_gen.hls.boards import board
 from pbdcae_gen.hls.plan import Fold, make_plan
 from pbdcae_gen.vision.export import model_to_bundle
@@ -48,8 +48,8 @@ def test_pixel_lanes_are_a_tree_of_growing_adders():
 # ------------------------------------------------------------------ one kernel of each kind
 def _small_mvau() -> R.MvauShape:
     # MatrixW 12, MatrixH 4, PE 2, SIMD 6: SF 2, NF 2, AccBits 4 (popcount 0..12, threshold 13),
-    # ROM limb 8 bits x NF*SF = 4 words per PE, LUTRAM
-    return R.MvauShape(12, 4, 2, 6, 1, 4, True, limb_bits=8)
+    # ROM element ap_uint<6> x NF*SF = 4 words per PE, LUTRAM
+    return R.MvauShape(12, 4, 2, 6, 1, 4, True, limb_bits=6)
 
 
 def test_mvau_parts_are_the_counts_of_its_structure():
@@ -64,21 +64,36 @@ def test_mvau_parts_are_the_counts_of_its_structure():
     # SF 2: a 2:1 mux of 6 bits (6 LUT) and the nf == 0 select (6); 2 registered words
     assert c["input buffer"] == (12, 12, 0)
     assert c["output word"] == (4, 4, 0)
-    # one 8-bit limb per PE, 4 deep: 8 LUT each
-    assert c["weight ROM"] == (16, 0, 0)
+    # one ap_uint<6> ROM per PE, 4 deep: one ROM64X1 a bit, 6 LUT each
+    assert c["weight ROM"] == (12, 0, 0)
     assert c["control"] == (R.STAGE_LUT, R.STAGE_FF, 0)
     total = sum((v for v in parts.values()), R.Cost())
-    assert (total.lut, total.ff) == (188, 196)
+    # 12 + 8 + 16 + 12 + 4 + 12 + 120 LUT; 20 + 8 + 2 + 12 + 4 + 150 FF
+    assert (total.lut, total.ff) == (184, 196)
 
 
 def test_weight_roms_are_sized_by_their_element_type():
-    # fc1 of the paper at PE 16 x SIMD 49: 64-bit limbs (uint64_t) 16,384 deep.  HLS sizes each
-    # from its element, padding included: 64 x 16,384 is 64 BRAM18 (1 x 16K shapes) -> 16 x 32 BRAM36
-    m = R.MvauShape(12544, 1024, 16, 49, 1, 14, True, limb_bits=64)
-    assert R.weight_rom_cost(m).bram36 == 512
-    # SIMD 64 fills the limb: 12,544 deep, 2 x 25 BRAM18 (36 x 512 shapes) per PE -> 400 BRAM36
+    # fc1 of the paper at PE 16 x SIMD 49: ap_uint<49> elements, 64 x 256 = 16,384 deep.  The
+    # cheapest BRAM18 shape: 18 x 1K -> ceil(49/18) x 16 = 48 (9 x 2K: 6 x 8 = 48 too; 1 x 16K: 49)
+    # -> 24 BRAM36 a PE, 384 in all.  (As 64-bit limbs, uint64_t, it was 64 x 16K: 64 BRAM18 a PE, 512.)
+    m = R.MvauShape(12544, 1024, 16, 49, 1, 14, True, limb_bits=49)
+    assert R.bram18_blocks(49, 16384) == 48 and R.weight_rom_cost(m).bram36 == 16 * 24 == 384
+    # SIMD 64 fills one limb: 12,544 deep, 2 x 25 BRAM18 (36 x 512 shapes) per PE -> 400 BRAM36
     m = R.MvauShape(12544, 1024, 16, 64, 1, 14, True, limb_bits=64)
     assert R.weight_rom_cost(m).bram36 == 400
+    # SIMD 98 at PE 16: two limbs of ap_uint<49>, 8,192 deep: 2 x (3 x 8 = 24 BRAM18, 18 x 1K) per PE
+    # -> 16 x 2 x 24 / 2 = 384 BRAM36
+    m = R.MvauShape(12544, 1024, 16, 98, 1, 14, True, limb_bits=49)
+    assert m.limbs == 2 and R.weight_rom_cost(m).bram36 == 384
+
+
+def test_the_plans_rom_elements_share_simd_over_64_bit_limbs():
+    bundle = model_to_bundle(get_model("tiny"))
+    # (SIMD, LimbBits, Limbs, the C-sim's native bits): ceil(SIMD/64) limbs of ceil(SIMD/limbs) bits
+    for simd, want in ((7, (7, 1, 8)), (14, (14, 1, 16)), (28, (28, 1, 32)), (35, (35, 1, 64)),
+                       (70, (35, 2, 64)), (140, (47, 3, 64))):
+        m = make_plan(bundle, {"fc1": Fold(37, simd)}).matrix("fc1")
+        assert (m.limb_bits, m.limbs, m.sim_limb_bits) == want, simd
 
 
 def test_window_parts():
@@ -153,6 +168,35 @@ def test_the_cycle_models_pipeline_depths_are_the_stated_assumptions():
         "read_pixels": 2, "window": 3, "mvau": 6, "pool": 3, "resize": 2, "write_features": 2}
 
 
+def test_a_deep_weight_roms_read_latency_is_in_the_mvau_depth(monkeypatch):
+    # mvau's 6 cycles assume a 1-cycle weight read (plan.ROM_READ_LATENCY); BIND_STORAGE latency=N
+    # adds N - 1.  fc1 of the paper (one PE's ROM: 49 x 262,144 at PE 1 SIMD 49, 384 BRAM36 >= 32):
+    # latency 3 -> depth 8; at PE 16 (24 BRAM36 a PE, 384 in all >= 32): latency 2 -> depth 7;
+    # fc2 (2 BRAM36): HLS's own latency -> depth 6
+    bundle = model_to_bundle(get_model("paper"))
+    one = make_plan(bundle, {"fc1": Fold(1, 49), "fc2": Fold(1, 8)})
+    split = make_plan(bundle, {"fc1": Fold(16, 49), "fc2": Fold(1, 8)})
+    mv = kinds.KINDS["mvau"]
+    assert (one.matrix("fc1").rom_bram36_per_pe(), one.matrix("fc1").rom_latency, mv.depth(one.matrix("fc1"))) == \
+        (384, 3, 8)
+    assert (split.matrix("fc1").rom_bram36_per_pe(), split.matrix("fc1").rom_latency,
+            mv.depth(split.matrix("fc1"))) == (24, 2, 7)
+    assert (split.matrix("fc2").rom_latency, mv.depth(split.matrix("fc2"))) == (0, 6)
+    # latency 3 registers each PE's word once more in the fabric: 49 FF
+    assert kinds.KINDS["mvau"].cost(one.matrix("fc1"))["weight read register"] == R.Cost(ff=49)
+    assert "weight read register" not in kinds.KINDS["mvau"].cost(split.matrix("fc1"))
+    # the cycle model runs each stage at that depth
+    specs = dataflow._specs(split)
+    assert [sp["latency"] for sp, s in zip(specs, split.stages) if s.kind == "mvau"] == [6, 6, 6, 6, 7, 6]
+    # and the first frame's last feature leaves exactly that one cycle later (unbounded FIFOs; the
+    # frame period, set by II=1 trip counts, does not move)
+    free = {n: 0 for n in dataflow.stream_names(split)}
+    deep = dataflow.run_model(split, free)
+    monkeypatch.setattr(type(split.matrix("fc1")), "rom_extra_cycles", property(lambda self: 0))
+    flat = dataflow.run_model(split, free)
+    assert (deep.latency - flat.latency, deep.period) == (1, flat.period)
+
+
 # ------------------------------------------------------------------ FINN's formulas
 def test_finn_formulas_for_a_small_binary_mvau():
     # W = A = 1: mult = 6 x (2 x 1 - 1) x 2 = 12, tree = 2 x 11 = 22, acc 4, thr 4 x ceil(2/64) = 4,
@@ -160,7 +204,7 @@ def test_finn_formulas_for_a_small_binary_mvau():
     f = kinds.finn_mvau(_small_mvau())
     assert f == {"lut": 413, "bram18": 0}
     # fc1 at 16 x 49 in BRAM: omega 16,384 words of 784 bits -> ceil(16384/1024) x ceil(784/18)
-    f = kinds.finn_mvau(R.MvauShape(12544, 1024, 16, 49, 1, 14, True, limb_bits=64, rom_impl="bram"))
+    f = kinds.finn_mvau(R.MvauShape(12544, 1024, 16, 49, 1, 14, True, limb_bits=49, rom_impl="bram"))
     assert f["bram18"] == 16 * 44
 
 

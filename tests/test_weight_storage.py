@@ -107,7 +107,9 @@ def test_every_storage_form_is_bit_exact_in_csim(mixed_project):
     out, bundle, plan = mixed_project
     src = (out / "src" / "layers.cpp").read_text()
     assert "BIND_STORAGE variable=weights.words type=ram_1p impl=uram" in src
-    assert "StreamedWeights<fc1_cfg>" in src and "static const RomWeights<fc2_cfg>" in src
+    assert "StreamedWeights<fc1_cfg>" in src and "const fc2_rom weights = {};" in src
+    # only the ROM layer has ROM files: one per PE
+    assert sorted(p.name for p in (out / "src" / "weights").glob("*_pe*.inc")) == ["fc2_pe0.inc"]
     assert "read_weight_words<148, 35>(params + 51, fc1_weights)" in src   # conv1 45 words, conv2 3 x 2 beats
     top = (out / "src" / "pbdcae_encoder.cpp").read_text()
     # 156 weight words, then the loaded thresholds, a word a channel: conv1 5, conv2 7, fc1 37
@@ -320,3 +322,41 @@ def test_paper_preset_with_every_parameter_loaded(tmp_path):
     assert rc == 0, text
     checks = csim.check_against_golden(tmp_path / "p", make_frames(1, 142, 142, 2))
     assert {c.name: c.mismatches for c in checks} == {c.name: 0 for c in checks}
+
+
+# ------------------------------------------------------------------ weight ROMs (issue 26, defects 3-5)
+def test_rom_limbs_hold_each_lane_at_its_bit():
+    """rom_limbs: limb l of word (pe, nf*SF + sf) holds lanes l*LimbBits.. of channel nf*PE + pe,
+    lane j of the limb in its bit j; nothing above SIMD.  fc1 of tiny at SIMD 140: 3 limbs of 47."""
+    plan = make_plan(_tiny(), {"fc1": Fold(37, 140)})
+    m = plan.matrix("fc1")
+    limbs = m.rom_limbs()
+    assert limbs.shape == (37, 1, 3) and limbs.dtype == np.uint64 and (m.limb_bits, m.sim_limb_bits) == (47, 64)
+    bits = (limbs[..., None] >> np.arange(47, dtype=np.uint64)) & np.uint64(1)          # (pe, word, limb, bit)
+    assert not (limbs >> np.uint64(47)).any()
+    lanes = bits.reshape(37, 1, 141)
+    assert not lanes[:, :, 140:].any()
+    assert np.array_equal(lanes[:, 0, :140].astype(bool), m.layer.weights > 0)          # NF 1: channel = pe
+
+
+@pytest.mark.csim
+def test_roms_per_pe_in_both_element_forms_are_bit_exact(tmp_path):
+    """Every ROM one array per PE in its own file; 3 limbs with padding (fc1 SIMD 140), one limb of
+    odd width (conv2 SIMD 45, fc2 37): the C-sim's native limbs and, with -DPBDCAE_AP_UINT_ROMS,
+    the ap_uint<LimbBits> elements synthesis sees give golden's outputs at every boundary."""
+    bundle = _tiny()
+    plan = make_plan(bundle, {"conv1": Fold(5, 27), "conv2": Fold(7, 45), "fc1": Fold(37, 140), "fc2": Fold(3, 37)})
+    out = tmp_path / "proj"
+    write_project(plan, str(out), "test", frames=make_frames(2, 23, 21, 0))
+    weights = out / "src" / "weights"
+    assert sorted(p.name for p in weights.glob("fc1_pe*.inc")) == sorted(f"fc1_pe{k}.inc" for k in range(37))
+    rom = (weights / "fc1_rom.h").read_text()
+    assert rom.count("static const shape::limb_t rom[shape::Words][fc1_cfg::Limbs]") == 37
+    assert "#pragma HLS ARRAY_PARTITION variable=rom complete dim=2" in rom
+    assert "ARRAY_PARTITION" not in (weights / "fc2_rom.h").read_text()          # one limb: nothing to split
+    cfg = (out / "src" / "config.h").read_text()
+    assert "LimbBits = 47" in cfg and "Limbs = 3" in cfg
+    frames = make_frames(3, 23, 21, 5)
+    for defines in ((), ("PBDCAE_AP_UINT_ROMS",)):
+        sim = csim.CSim(out, defines=defines)
+        _assert_layers_equal_golden(sim, bundle, frames)

@@ -5,65 +5,61 @@
 //     void fetch(unsigned index, ap_uint<Cfg::SIMD> w[Cfg::PE])    index = nf * SF + sf
 // Bit j of a word is the weight of lane j; bit 1 = +1.
 //
-// RomWeights keeps every word on chip as constants of the bitstream; LoadedWeights keeps them
-// in on-chip RAM (block RAM, LUTRAM or UltraRAM) written at start by the load protocol;
-// StreamedWeights takes them from DDR as one PE*SIMD-bit stream word per cycle, which
-// read_params (the one m_axi reader of the top) fetches every frame: how a layer whose ROM
-// does not fit (FC1 of the paper: about 400 BRAM36) leaves the chip.
-//
-// HLS sizes each ROM partition from its element type, the native limb (uint8_t .. uint64_t),
-// padding lanes included: the resource model costs it at that width, so the planner prefers
-// a SIMD that fills its limbs.  (An ap_uint<SIMD> element would not pad, but g++ initializes
-// ap_uint arrays at run time: FC1's 262,144 words took g++ over 10 minutes to compile.)
+// A ROM keeps every word on chip as constants of the bitstream (weights/<layer>_rom.h, generated:
+// one memory per PE, each initialized from its own file); LoadedWeights keeps them in on-chip RAM
+// (block RAM, LUTRAM or UltraRAM) written at start by the load protocol; StreamedWeights takes
+// them from DDR as one PE*SIMD-bit stream word per cycle, which read_params (the one m_axi reader
+// of the top) fetches every frame: how a layer whose ROM does not fit (FC1 of the paper: about
+// 400 BRAM36) leaves the chip.
 #ifndef PBDCAE_WEIGHT_STORAGE_H
 #define PBDCAE_WEIGHT_STORAGE_H
 #include "lane_mac.h"
 
 namespace pbdcae {
 
-// One SIMD-bit weight word from its ROM limbs (native integers keep the
-// generated headers quick to compile); limb 0 holds lanes 0..LimbBits-1.
-template <unsigned SIMD, typename Limb, unsigned Limbs>
-ap_uint<SIMD> weight_word(const Limb limbs[Limbs]) {
+template <unsigned Bytes> struct NativeUint;
+template <> struct NativeUint<1> { typedef uint8_t type; };
+template <> struct NativeUint<2> { typedef uint16_t type; };
+template <> struct NativeUint<4> { typedef uint32_t type; };
+template <> struct NativeUint<8> { typedef uint64_t type; };
+
+// The element of a weight ROM (LimbBits <= 64).  HLS sizes a memory from its element type, so
+// synthesis sees exactly ap_uint<LimbBits>: no padding lanes in the block RAM.  g++ initializes
+// an ap_uint array at run time, element by element (FC1's 262,144 words: over 7 minutes at -O0),
+// so the C-sim holds the same values in the narrowest native integer, which g++ initializes at
+// compile time; the bits above LimbBits are zero, so every read gives the same word.
+// -DPBDCAE_AP_UINT_ROMS gives the C-sim the synthesis form (tests/test_weight_storage.py).
+template <unsigned Bits>
+struct RomLimb {
+#if defined(__SYNTHESIS__) || defined(PBDCAE_AP_UINT_ROMS)
+    typedef ap_uint<Bits> type;
+#else
+    typedef typename NativeUint<(Bits <= 8) ? 1 : (Bits <= 16) ? 2 : (Bits <= 32) ? 4 : 8>::type type;
+#endif
+};
+
+// One PE's weight ROM: Words words (index nf * SF + sf) of Limbs limbs.
+template <class Cfg>
+struct RomShape {
+    static const unsigned Words = (Cfg::MatrixH / Cfg::PE) * (Cfg::MatrixW / Cfg::SIMD);
+    typedef typename RomLimb<Cfg::LimbBits>::type limb_t;
+    static_assert(Cfg::LimbBits * Cfg::Limbs >= Cfg::SIMD && Cfg::LimbBits <= 64,
+                  "RomShape: Limbs limbs of LimbBits <= 64 bits must hold SIMD lanes");
+};
+
+// One SIMD-bit weight word from its ROM limbs; limb l holds lanes l*LimbBits .. l*LimbBits+LimbBits-1.
+template <class Cfg>
+ap_uint<Cfg::SIMD> weight_word(const typename RomShape<Cfg>::limb_t limbs[Cfg::Limbs]) {
 #pragma HLS INLINE
-    const unsigned LimbBits = 8 * sizeof(Limb);
-    if (Limbs == 1) return limbs[0];  // the common case: one native limb
-    ap_uint<LimbBits * Limbs> wide;
-    for (unsigned l = 0; l < Limbs; l++) {
+    const unsigned Bits = Cfg::LimbBits;
+    if (Cfg::Limbs == 1) return ap_uint<Bits>(limbs[0]);  // the common case: one limb
+    ap_uint<Bits * Cfg::Limbs> wide;
+    for (unsigned l = 0; l < Cfg::Limbs; l++) {
 #pragma HLS UNROLL
-        wide.range(LimbBits * l + LimbBits - 1, LimbBits * l) = limbs[l];
+        wide.range(Bits * l + Bits - 1, Bits * l) = ap_uint<Bits>(limbs[l]);
     }
     return wide;  // lanes beyond SIMD are zero padding and drop here
 }
-
-// Native integer of a ROM limb: generated headers stay quick to compile.
-template <unsigned Bits> struct RomLimb;
-template <> struct RomLimb<8> { typedef uint8_t type; };
-template <> struct RomLimb<16> { typedef uint16_t type; };
-template <> struct RomLimb<32> { typedef uint32_t type; };
-template <> struct RomLimb<64> { typedef uint64_t type; };
-
-// Weights in ROM: limbs[pe][nf * SF + sf][limb] holds output channel nf*PE + pe,
-// lanes sf*SIMD .. sf*SIMD + SIMD-1; limb 0 the lowest lanes.  An aggregate, so a
-// generated header initializes it as `static const RomWeights<conv2_cfg> conv2_weights = {{...}};`.
-//   Cfg::LimbBits  8, 16, 32 or 64;  Cfg::Limbs  limbs per weight word (> 1 only for 64-bit limbs)
-template <class Cfg>
-struct RomWeights {
-    static_assert(Cfg::LimbBits * Cfg::Limbs >= Cfg::SIMD, "RomWeights: LimbBits * Limbs must hold SIMD lanes");
-    static_assert(Cfg::Limbs == 1 || Cfg::LimbBits == 64, "RomWeights: several limbs only of 64 bits");
-    typedef typename RomLimb<Cfg::LimbBits>::type Limb;
-    static const unsigned Words = (Cfg::MatrixH / Cfg::PE) * (Cfg::MatrixW / Cfg::SIMD);
-
-    Limb limbs[Cfg::PE][Words][Cfg::Limbs];
-
-    void fetch(unsigned index, ap_uint<Cfg::SIMD> w[Cfg::PE]) const {
-#pragma HLS INLINE
-        for (unsigned pe = 0; pe < Cfg::PE; pe++) {
-#pragma HLS UNROLL
-            w[pe] = weight_word<Cfg::SIMD, Limb, Cfg::Limbs>(limbs[pe][index]);
-        }
-    }
-};
 
 // Weights in on-chip RAM, written at start by the load protocol (pbdcae_board/params.py): one
 // RAM per PE of ap_uint<SIMD> words (nothing to initialize, so no limb padding), NF*SF deep, in

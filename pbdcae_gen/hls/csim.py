@@ -35,12 +35,13 @@ class CsimBuild:
 GENERIC_TB = ("tb_api.h", "tb_main.cpp", "csim_binding.cpp")
 
 
-def _flags(project: Path, manifest: dict) -> list[str]:
-    """Flags of the project's own translation units (kernels, top, testbench chain)."""
+def _flags(project: Path, manifest: dict, defines: tuple[str, ...] = ()) -> list[str]:
+    """Flags of the project's own translation units (kernels, top, testbench chain); defines: extra
+    -D macros (PBDCAE_AP_UINT_ROMS: the weight ROMs in their synthesis form, weight_storage.h)."""
     ap_inc, is_vitis = ap_types_include()
     tb = project / "tb"
     flags = ["-std=c++14", "-O2", *WARNINGS, "-fPIC", "-fvisibility=hidden",
-             f"-DAP_INT_MAX_W={int(manifest.get('ap_int_max_w', 4096))}",
+             f"-DAP_INT_MAX_W={int(manifest.get('ap_int_max_w', 4096))}", *(f"-D{d}" for d in defines),
              "-I", str(project / "src"), "-I", str(project / "src" / "kernels"), "-I", str(tb),
              # our checking hls_stream.h precedes every other copy
              "-isystem", str(tb / "sim_include")]
@@ -75,14 +76,15 @@ def _generic_objects(tb: Path, cxx: str) -> tuple[Path, Path]:
     return final / "tb_main.o", final / "csim_binding.o"
 
 
-def build(project_dir: str | Path, parallel: int | None = None) -> CsimBuild:
+def build(project_dir: str | Path, parallel: int | None = None, defines: tuple[str, ...] = ()) -> CsimBuild:
     """Compile the project's sources (kernels, top, testbench chain) with g++ and link
-    them into tb_main and the pybind11 module; cached by a digest of the sources."""
+    them into tb_main and the pybind11 module; cached by a digest of the sources (the
+    weights' .inc files too) and the flags."""
     project = Path(project_dir)
     cxx = compiler("C-sim")
-    flags = _flags(project, read_manifest(project))
+    flags = _flags(project, read_manifest(project), defines)
     sources = sorted(p for sub in ("src", "tb") for p in (project / sub).rglob("*")
-                     if p.is_file() and p.suffix in (".h", ".cpp") and "vectors" not in p.parts)
+                     if p.is_file() and p.suffix in (".h", ".cpp", ".inc") and "vectors" not in p.parts)
     key = digest([" ".join(flags).encode(), compiler_id(cxx),
                   *(str(p.relative_to(project)).encode() + p.read_bytes() for p in sources)])
     out = project / "csim_build"
@@ -124,10 +126,10 @@ def run_testbench(project_dir: str | Path) -> tuple[int, str]:
 class CSim:
     """The C-sim of one project, loaded as a Python module."""
 
-    def __init__(self, project_dir: str | Path):
+    def __init__(self, project_dir: str | Path, defines: tuple[str, ...] = ()):
         self.project = Path(project_dir)
         self.manifest = read_manifest(self.project)
-        self.build = build(self.project)
+        self.build = build(self.project, defines=defines)
         self.module = load_extension(self.build.module_path, "pbdcae_csim")
         self.input_shape = tuple(self.manifest["input_shape"])
         self.boundaries = self.manifest["boundaries"]

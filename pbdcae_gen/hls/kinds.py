@@ -5,10 +5,12 @@ Each kind (read_pixels, window, mvau, pool, resize, write_features) owns
   * trips(layer): its loop's trip count per frame (II = 1, stalls ignored);
   * schedule(layer): the iterations that read and write a stream word (hls/schedule.py holds
     the transcriptions of the kernel loops; tests/test_dataflow.py checks them against the C-sim);
-  * latency: the pipeline depth the cycle model assumes for its loop (issue to write commit);
+  * latency: the pipeline depth the cycle model assumes for its loop (issue to write commit), and
+    depth(layer): that depth for one layer (an mvau's grows with its weight memory's read latency);
   * cost(layer): its resource estimate, part by part, counted from the kernel's structure
     (hls/resources.py holds the primitives), before calibration;
-  * view(layer): the numbers its stage function needs (memory choices and notes), and
+  * view(layer): the numbers its stage function needs (memory choices and notes, the headers
+    included before it: `includes`), and
     template: the file with its kernel call (hw/hls_templates/stages/<kind>.cpp.j2);
   * config(layer): the members it reads from its layer's struct in src/config.h (a layer's
     struct is the members of its stages' kinds, in order);
@@ -68,6 +70,10 @@ class StageKind:
     def stretch(self, layer) -> float:
         """Cycles per loop iteration beyond II = 1 that the cycle model applies (1: none)."""
         return 1.0
+
+    def depth(self, layer) -> int:
+        """The pipeline depth (issue to write commit) the cycle model gives this layer's loop."""
+        return self.latency
 
     def cost(self, layer) -> dict[str, R.Cost]:
         raise NotImplementedError
@@ -167,8 +173,17 @@ class Mvau(StageKind):
     def schedule(self, m):
         return S.mvau(m.num_vectors, m.nf, m.sf)
 
+    def depth(self, m) -> int:
+        """latency assumes a weight read of plan.ROM_READ_LATENCY cycles; a BIND_STORAGE latency=N
+        (MatrixLayer.rom_latency) adds its N - ROM_READ_LATENCY registers to the loop."""
+        return self.latency + m.rom_extra_cycles
+
     def cost(self, m):
         parts = R.mvau_cost(mvau_shape(m))
+        if m.rom_impl == "bram" and m.rom_latency >= 3:
+            # latency 3: beyond the blocks' own output registers, one fabric register of each PE's
+            # word after its cascade's output mux
+            parts["weight read register"] = R.Cost(ff=m.fold.pe * m.limbs * m.limb_bits)
         if m.storage != "rom":
             # the stream of PE x SIMD-bit words from read_params (streamed: deep enough to ride out
             # the DDR latency; loaded: Vitis's depth 2), and the word's split into PE weight words
@@ -179,7 +194,8 @@ class Mvau(StageKind):
     def view(self, m):
         impl = m.rom_impl
         bram = f"{m.rom_bram36():g} BRAM36 (estimate)" + (
-            ", spread over the die: registered outputs keep the clock" if m.rom_latency else "")
+            f", read latency {m.rom_latency}: registers over a memory spread over the die keep the clock "
+            f"(+{m.rom_extra_cycles} in the mvau's pipeline depth, cycle model)" if m.rom_latency else "")
         if m.storage == "ddr":
             note = (f"streamed from DDR: {m.weight_words:,} words of {m.weight_word_bits} bits a frame "
                     f"({m.param_beats} 64-bit beats each), {m.ddr_cycles():,} cycles at the HP port "
@@ -195,6 +211,7 @@ class Mvau(StageKind):
         else:
             note = ("loaded at start; " if m.storage == "ram" else "") + bram
         return {"rom_impl": impl, "rom_latency": m.rom_latency, "rom_note": note,
+                "includes": [f"weights/{m.name}_rom.h"] if m.storage == "rom" else [],
                 "thresholds": not m.integer_output, "thresholds_loaded": m.thresholds_loaded,
                 "threshold_bits": m.threshold_word_bits, "storage": m.storage,
                 "word_bits": m.weight_word_bits, "weight_fifo": m.weight_fifo_depth() if m.streamed else 2}
@@ -207,7 +224,8 @@ class Mvau(StageKind):
                    ("AccBits", m.acc_bits, "accumulator (and threshold) bits")]
         if m.integer_output:
             members.append(("OutBits", m.out_bits, "bits per output integer"))
-        return members + [("LimbBits", m.limb_bits, "weight ROM limb"), ("Limbs", m.limbs, "limbs per SIMD-bit weight word")]
+        return members + [("LimbBits", m.limb_bits, "weight ROM element ap_uint<LimbBits> (SIMD over Limbs)"),
+                          ("Limbs", m.limbs, "limbs per SIMD-bit weight word (one per 64 lanes)")]
 
     def describe(self, m) -> str:
         return (f"{m.name}: {'3x3 conv' if m.is_conv else 'dense'}, {m.matrix_h} x {m.matrix_w} "

@@ -21,6 +21,9 @@ DEFAULT_CLOCK_MHZ = 200.0
 DEFAULT_TARGET_FPS = 100.0   # >= 30 fps with margin for stalls the II=1 count ignores
 MAX_BINARY_SIMD = 64
 LARGE_ROM_BRAM36 = 32
+MAX_ROM_ENTRIES = 1 << 20  # planner: a ROM layer's initializer at most this many limbs (g++ ~15-20 us an entry
+                           # here, csynth's time grows with it too): fc1 of the paper at SIMD >= 16
+ROM_READ_LATENCY = 1      # cycles of a weight read that kinds.Mvau.latency includes (assumed: HLS's BRAM/LUTRAM ROM)
 BEAT_PIXELS = (1, 2, 4)   # pixels per AXI4-Stream input beat: 32-, 64- or 128-bit MM2S
 DMA_SLACK = 0.10          # the planner widens the beat until the DMA idles this much of a frame
 DEFAULT_DEPTH = 2         # Vitis HLS's depth for a stream without a STREAM pragma
@@ -169,14 +172,22 @@ class MatrixLayer:
         return self.matrix_w.bit_length() + 1
 
     @property
-    def limb_bits(self) -> int:
-        """Width of a weight-ROM limb: the narrowest native integer holding SIMD lanes, else 64."""
-        return next((b for b in (8, 16, 32) if self.fold.simd <= b), 64)
+    def limbs(self) -> int:
+        """Limbs per SIMD-bit weight word of a ROM: one per 64 lanes (a limb's initializer is one
+        integer literal, so at most 64 bits)."""
+        return -(-self.fold.simd // 64)
 
     @property
-    def limbs(self) -> int:
-        """Limbs per SIMD-bit weight word."""
-        return -(-self.fold.simd // self.limb_bits)
+    def limb_bits(self) -> int:
+        """Width of a weight-ROM limb, the element HLS sizes each ROM from: the SIMD lanes shared
+        evenly over the limbs (ap_uint<LimbBits>), so a word pads fewer than Limbs bits (none when
+        Limbs divides SIMD, and none at SIMD <= 64)."""
+        return -(-self.fold.simd // self.limbs)
+
+    @property
+    def sim_limb_bits(self) -> int:
+        """The native integer the g++ C-sim holds a limb in (weight_storage.h RomLimb)."""
+        return next(b for b in (8, 16, 32, 64) if self.limb_bits <= b)
 
     @property
     def in_word_bits(self) -> int:
@@ -206,25 +217,28 @@ class MatrixLayer:
         return t.reshape(self.nf, self.fold.pe).T
 
     def rom_limbs(self) -> np.ndarray:
-        """Weights as ROM limbs (PE, NF*SF, limbs): channel nf*PE+pe, word sf = lanes
-        sf*SIMD.., lane j of a word in bit j (limb 0 lowest); 1 = +1."""
-        bits, limbs = self.limb_bits, self.limbs
+        """Weights as ROM limbs (PE, NF*SF, limbs), each in the C-sim's native integer: channel
+        nf*PE+pe, word sf = lanes sf*SIMD..; limb l holds lanes l*LimbBits .. l*LimbBits+LimbBits-1,
+        lane j of a limb in its bit j; 1 = +1; bits above SIMD zero."""
+        bits, limbs, native = self.limb_bits, self.limbs, self.sim_limb_bits
         simd, pe = self.fold.simd, self.fold.pe
         w = self.layer.weights > 0                                      # (H, W) bits
         words = w.reshape(self.matrix_h, self.sf, simd)
-        padded = np.zeros((self.matrix_h, self.sf, limbs * bits), dtype=bool)
-        padded[:, :, :simd] = words
-        raw = np.packbits(padded, axis=2, bitorder="little")           # bytes, little-endian
-        vals = raw.reshape(self.matrix_h, self.sf, limbs, bits // 8).copy().view(f"<u{bits // 8}")
+        padded = np.zeros((self.matrix_h, self.sf, limbs, native), dtype=bool)
+        flat = np.zeros((self.matrix_h, self.sf, limbs * bits), dtype=bool)
+        flat[:, :, :simd] = words
+        padded[:, :, :, :bits] = flat.reshape(self.matrix_h, self.sf, limbs, bits)
+        raw = np.packbits(padded, axis=3, bitorder="little")           # bytes, little-endian
+        vals = raw.reshape(self.matrix_h, self.sf, limbs * (native // 8)).copy().view(f"<u{native // 8}")
         vals = vals.reshape(self.matrix_h, self.sf, limbs)
         return vals.reshape(self.nf, pe, self.sf, limbs).transpose(1, 0, 2, 3).reshape(pe, self.nf * self.sf, limbs)
 
     @property
     def rom_impl(self) -> str:
         """The weight memory's BIND_STORAGE impl: for a ROM 'lutram' or 'bram', whichever the resource
-        model finds cheaper for one LimbBits-wide (its element type, the width HLS gives the memory),
-        NF*SF-deep ROM; for a loaded RAM the same choice at SIMD bits wide (an ap_uint<SIMD> element:
-        nothing to initialize, so no padding); 'uram' for UltraRAM; 'none' when streamed from DDR."""
+        model finds cheaper for one LimbBits-wide (ap_uint<LimbBits>, the width HLS gives the memory),
+        NF*SF-deep ROM; for a loaded RAM the same choice at SIMD bits wide (an ap_uint<SIMD> element);
+        'uram' for UltraRAM; 'none' when streamed from DDR."""
         if self.storage == "uram":
             return "uram"
         if self.storage == "ddr":
@@ -234,12 +248,29 @@ class MatrixLayer:
 
     @property
     def rom_latency(self) -> int:
-        """Read latency asked of a BRAM weight ROM: 2 registered cycles when the layer's ROMs take
-        LARGE_ROM_BRAM36 blocks or more, spread far over the die; 0 leaves it to HLS.  UltraRAM
-        cascades of 8 or more per layer get the same 2 cycles."""
+        """Read latency asked of the weight memory (BIND_STORAGE latency=N; 0: HLS's own choice, which
+        the cycle model takes as ROM_READ_LATENCY).  Block RAM: 3 when one PE's memory is
+        LARGE_ROM_BRAM36 blocks or more (its cascade's output mux gets a register of its own after the
+        blocks' output registers), 2 when the layer's memories together are (spread far over the die:
+        the blocks' output registers); UltraRAM cascades of 8 or more per layer: 2."""
         if self.rom_impl == "uram":
             return 2 if R.weight_rom_cost(mvau_shape(self)).uram >= 8 else 0
-        return 2 if self.rom_impl == "bram" and self.rom_bram36() >= LARGE_ROM_BRAM36 else 0
+        if self.rom_impl != "bram":
+            return 0
+        if self.rom_bram36_per_pe() >= LARGE_ROM_BRAM36:
+            return 3
+        return 2 if self.rom_bram36() >= LARGE_ROM_BRAM36 else 0
+
+    @property
+    def rom_entries(self) -> int:
+        """Limbs in the ROM initializers of the layer (every PE's file together)."""
+        return self.matrix_h * self.sf * self.limbs
+
+    @property
+    def rom_extra_cycles(self) -> int:
+        """Cycles the weight read adds to the mvau loop's pipeline depth beyond the read latency the
+        cycle model's mvau depth assumes (kinds.Mvau: ROM_READ_LATENCY)."""
+        return max(0, self.rom_latency - ROM_READ_LATENCY)
 
     def rom_bram36(self) -> float:
         """BRAM36 of the weight ROMs (resource-model estimate; 0 when they are LUTRAM)."""

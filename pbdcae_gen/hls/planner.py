@@ -21,9 +21,9 @@ from golden.bundle import Bundle
 from ..common.errors import PbdcaeError
 from . import dataflow
 from .boards import DEFAULT_BOARD, Board, board as get_board
-from .plan import (BEAT_PIXELS, DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS, DMA_SLACK, LARGE_ROM_BRAM36, MAX_WORD_BITS,
-                  STORAGE_FORMS, Fold, HardwarePlan, _matrix_layers, divisors, legal_simd, make_plan, matrix_layer,
-                  parse_fold_overrides, parse_storage)
+from .plan import (BEAT_PIXELS, DEFAULT_CLOCK_MHZ, DEFAULT_TARGET_FPS, DMA_SLACK, LARGE_ROM_BRAM36, MAX_ROM_ENTRIES,
+                   MAX_WORD_BITS, STORAGE_FORMS, Fold, HardwarePlan, _matrix_layers, divisors, legal_simd, make_plan,
+                   matrix_layer, parse_fold_overrides, parse_storage)
 from .project import project_plan, read_manifest
 from .kinds import PlanCost, layer_cost, plan_cost
 from .resources import Cost
@@ -144,6 +144,8 @@ def all_options(bundle: Bundle, board: Board, fixed: dict[str, Fold] | None = No
                 if form != "rom" and f.pe * f.simd > MAX_WORD_BITS and lay.name not in fixed:
                     continue
                 m = matrix_layer(lay, mw, mh, nv, lanes, lb, f, form, ddr)   # fixed folds raise here when illegal
+                if form == "rom" and m.rom_entries > MAX_ROM_ENTRIES and lay.name not in fixed:
+                    continue          # a constant initializer that would take minutes to compile (issue 26)
                 c = layer_cost(m)
                 made[(f.pe, f.simd, form)] = (m, Option(f, m.stage_cycles, c, _score(c, board), form))
         out[lay.name] = [o for (pe, simd, form), (m, o) in made.items()

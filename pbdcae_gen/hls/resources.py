@@ -202,7 +202,7 @@ class MvauShape:
     acc_bits: int
     thresholds: bool       # threshold activation (else integer outputs)
     out_bits: int = 1      # bits per output channel
-    limb_bits: int = 64    # width of one ROM partition (the element type HLS sizes it from)
+    limb_bits: int = 64    # width of one ROM partition: its element ap_uint<LimbBits>, which HLS sizes it from
     rom_impl: str | None = None        # None: memory_impl decides (what our plans do)
     threshold_impl: str = "lutram"
     storage: str = "rom"               # rom | ram (loaded block/LUT RAM) | uram (loaded UltraRAM) | ddr (streamed)
@@ -226,10 +226,11 @@ class MvauShape:
 
 def weight_rom_cost(m: MvauShape) -> Cost:
     """The weight memory by storage form (weight_storage.h):
-      rom   PE x limbs ROMs (ARRAY_PARTITION dims 1 and 3), each as wide as its element type
-            (LimbBits: HLS sizes a memory from it, padding lanes included) and NF*SF deep;
-      ram   PE RAMs of ap_uint<SIMD> words (no padding: nothing to initialize), NF*SF deep, in
-            LUTRAM or block RAM as memory_impl finds cheaper, written by the load protocol;
+      rom   PE x limbs ROMs (one per PE, its own array and file; limbs partitioned), each of
+            ap_uint<LimbBits> elements (HLS sizes a memory from its element: LimbBits wide, the
+            SIMD lanes shared evenly over ceil(SIMD/64) limbs) and NF*SF deep;
+      ram   PE RAMs of ap_uint<SIMD> words, NF*SF deep, in LUTRAM or block RAM as memory_impl
+            finds cheaper, written by the load protocol;
       uram  the same PE RAMs in UltraRAM: 72-bit columns x 4K rows each;
       ddr   none on chip: the words arrive from DDR (the reader and its FIFO are costed apart)."""
     if m.storage == "ddr":
