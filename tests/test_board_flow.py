@@ -194,15 +194,16 @@ def test_an_unknown_tcl_option_is_refused(tmp_path):
     assert code == 2 and not any(c[0] == "create_project" for c in calls)
 
 
-def _make(project, target, path):
+def _make(project, target, path, *args):
     env = {**os.environ, "PATH": path}
-    return subprocess.run(["make", "-s", target], cwd=project, capture_output=True, text=True, env=env)
+    return subprocess.run(["make", "-s", target, *args], cwd=project, capture_output=True, text=True, env=env)
 
 
 def test_make_targets_check_their_tools_first(tmp_path):
     project = _project(tmp_path)
     bare = os.path.dirname(shutil.which("make"))            # make itself, but no Xilinx tools
-    for target, tool in (("csim", "vitis_hls"), ("ip", "vitis_hls"), ("cosim", "vitis_hls"), ("bitstream", "vivado")):
+    for target, tool in (("csim", "vitis_hls"), ("ip", "vitis_hls"), ("cosim", "vitis_hls"), ("stage", "vitis_hls"),
+                         ("bitstream", "vivado")):
         p = _make(project, target, f"/nonexistent:{bare}:/bin")
         lines = p.stderr.strip().splitlines()
         assert p.returncode == 2 and len(lines) == 1 and f"{tool} not on PATH" in lines[0] and "2022.1" in lines[0]
@@ -213,6 +214,9 @@ def test_make_targets_check_their_tools_first(tmp_path):
         (fake / tool).chmod(0o755)
     path = f"{fake}:{bare}:/bin"
     assert _make(project, "csim", path).returncode == 0
+    p = _make(project, "stage", path)                        # which stage: the Makefile names the largest ROM's
+    assert p.returncode == 2 and "make stage STAGE=" in p.stderr
+    assert _make(project, "stage", path, "STAGE=fc1_mvau").returncode == 0
     p = _make(project, "bitstream", path)                    # no IP exported yet
     assert p.returncode == 2 and "run make ip first" in p.stderr
     ip = project / "pbdcae_hls" / "solution1" / "impl" / "ip"
@@ -220,7 +224,7 @@ def test_make_targets_check_their_tools_first(tmp_path):
     (ip / "component.xml").write_text("<component/>")
     assert _make(project, "bitstream", path).returncode == 0
     calls = (tmp_path / "calls.txt").read_text().splitlines()
-    assert calls == ["vitis_hls -f run_hls.tcl -tclargs csimonly",
+    assert calls == ["vitis_hls -f run_hls.tcl -tclargs csimonly", "vitis_hls -f run_hls.tcl -tclargs top=fc1_mvau",
                      "vivado -mode batch -nojournal -log vivado/build.log -source vivado/build_bd.tcl -tclargs jobs=4"]
     assert _make(project, "clean", path).returncode == 0 and not (project / "pbdcae_hls").exists()
 

@@ -11,7 +11,7 @@ import pytest
 
 from pbdcae_gen.hls import dataflow, kinds, planner, resources as R
 from pbdcae_gen.hls.boards import board
-from pbdcae_gen.hls.plan import Fold, make_plan
+from pbdcae_gen.hls.plan import MAX_ROM_ENTRIES, Fold, make_plan
 from pbdcae_gen.vision.export import model_to_bundle
 
 from conftest import get_model
@@ -265,6 +265,12 @@ def test_paper_plans_stay_in_their_stated_bands():
     assert best.fractions()["lut"] <= 0.7
     assert best.plan.beat_pixels == 2 and best.plan.dma_slack(best.throughput.run.period) >= 0.10
     assert default.plan.beat_pixels == 1
+    # the review's max folding, now that fc1's ROM elements are 49 bits: 16 x 24 BRAM36 (defect 3)
+    assert {k: (f.pe, f.simd) for k, f in best.plan.folding.items()} == {
+        "conv1": (32, 27), "conv2": (16, 288), "conv3": (8, 576), "conv4": (4, 1152), "fc1": (16, 49), "fc2": (1, 4)}
+    assert best.plan.matrix("fc1").rom_bram36() == 384
+    # no ROM initializer over MAX_ROM_ENTRIES limbs (compile and csynth time, defect 4)
+    assert all(m.rom_entries <= MAX_ROM_ENTRIES for p in (default, best) for m in p.plan.matrices)
     # no ROM that a PE split would halve at equal block RAM (defect 5)
     for m in default.plan.matrices:
         if m.rom_impl == "bram" and m.rom_bram36_per_pe() >= 32:
@@ -274,8 +280,10 @@ def test_paper_plans_stay_in_their_stated_bands():
 
 
 # the random paper-preset model of conftest, zcu102 at 200 MHz (issue 26's closing figures)
-GOLDEN = {"default": {"lut": 29_561, "ff": 61_171, "bram36": 407},
-          "max": {"lut": 98_297, "ff": 96_589, "bram36": 402}}
+# (after the exact-width ROMs: default fc1 16x16, was 16x8 at 29,561 / 61,171 / 407; max fc1
+# 16x49 at 384 BRAM36, was 8x128 at 98,297 / 96,589 / 402)
+GOLDEN = {"default": {"lut": 29_767, "ff": 61_262, "bram36": 407},
+          "max": {"lut": 97_980, "ff": 96_309, "bram36": 386}}
 
 
 def test_the_estimate_table_prints_finns_formulas_beside_the_model():

@@ -150,12 +150,18 @@ def render_sources(plan: HardwarePlan, folder: Path, source: str, boundaries: li
         (src / name).write_text(env.get_template(name + ".j2").render(**ctx))
     (tb / "tb_chain.cpp").write_text(env.get_template("tb_chain.cpp.j2").render(boundaries=boundaries, **ctx))
     clock_ns = 1000.0 / plan.clock_mhz
+    roms = [m for m in plan.matrices if m.storage == "rom"]
+    largest = max(roms, key=lambda m: m.rom_entries, default=None)
+    first = dict(first_stage=f"{largest.name}_mvau" if largest else "",
+                 first_stage_note=(f"{largest.fold.pe} x {largest.weight_words:,} words of {largest.fold.simd} bits, "
+                                   + (f"{largest.rom_bram36():g} BRAM36" if largest.rom_impl == "bram" else "LUTRAM")
+                                   + " by estimate") if largest else "")
     common = dict(version=__version__, source=source, part=plan.part, clock_ns=f"{clock_ns:g}",
                   ap_int_max_w=plan.ap_int_max_w,
                   clock_mhz=f"{plan.clock_mhz:g}", height=h, width=w, features=plan.bundle.feature_size,
                   estimates=plan.estimate_rows(), fps=plan.fps_estimate(), bottleneck=plan.bottleneck.name,
                   modelled=plan.modelled,
-                  deep_fifos=", ".join(f"{n} {d}" for n, d in plan.fifo_depths.items() if d > 2) or "none")
+                  deep_fifos=", ".join(f"{n} {d}" for n, d in plan.fifo_depths.items() if d > 2) or "none", **first)
     b = board_of(plan)
     frame_bytes = 4 * h * w
     board_ctx = dict(board=b.name, board_part=b.board_part, family=b.family, board_flow=board_flow,
