@@ -73,8 +73,8 @@ def _specs(plan: HardwarePlan) -> list[dict]:
             its = np.floor(its * stretch).astype(np.int64)
             trips = int(np.ceil(trips * stretch))
             its[-1] = trips - 1                # the loop's last iteration ends the frame (events() keeps it last)
-        specs.append({"iters": its, "rtok": rtok, "wtok": wtok, "trips": trips, "latency": KINDS[s.kind].depth(plan.layer_of(s)),
-                      "in": i - 1, "out": i if i < n - 1 else -1,
+        specs.append({"iters": its, "rtok": rtok, "wtok": wtok, "trips": trips,
+                      "latency": KINDS[s.kind].depth(plan.layer_of(s)), "in": i - 1, "out": i if i < n - 1 else -1,
                       "reads": len(sch.reads), "writes": len(sch.writes)})
     return specs
 
