@@ -50,12 +50,26 @@ VARIANTS = {
     "pb-s1": "the same, seed 1",
     "pb-s2": "the same, seed 2",
     "pb-ensemble3": "train ensemble of pb-s0, pb-s1, pb-s2, --backend cpu",
+    "oracle-select4": "train ensemble --select 4 of oracle-first-event seeds 0-3 and -chunk24 seeds 0, 1: the four "
+                      "that fold most on 50 validation scenes (rollout seed 100), reported on the scenes of seed 0",
+    "oracle-select4-scenes1": "the same ensemble on the 50 scenes of rollout seed 1",
+    "oracle-first-event-s4": "oracle-first-event, --seed 4",
+    "oracle-select4of7": "the four of seven candidates (oracle-select4's six and oracle-first-event-s4) that fold most "
+                         "on the validation scenes of rollout seed 100, merged; scenes of seed 0",
+    "oracle-select4of7-scenes1": "the same ensemble on the 50 scenes of rollout seed 1",
+    "pb-feature-head-s0": "PB LSTM, oracle-first-event's recipe + --feature-head on enc_w1d (its motion head's 24 "
+                          "outputs as the LSTM's features), seed 0, --backend cpu (pb-s0 without the projection)",
+    "pb-feature-head-s1": "the same, seed 1",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {
     "close_classifier": "oracle-first-event's joints with a state-based gripper classifier "
                         "(benchmarks/issue21/close_classifier.py, closings 8 steps early), then DAgger rounds on the classifier",
     "close_classifier_lead0": "the same classifier trained on the recorded gripper (no lead), no DAgger",
+    "noisy_corner": "oracle-select4 with the corner it is given offset per scene by a 2-D Gaussian of the mean "
+                    "length given (benchmarks/issue21/noisy_corner.py; scenes of seed 0)",
+    "temporal_readback": "the corner read back from enc_w1d's features on many_rec.h5 by ridge fits on 340 "
+                         "scenes, over the approach (benchmarks/issue21/temporal_readback.py)",
     "expert_gripper": "oracle-first-event's joints with the scripted operator's gripper decision at every "
                       "visited state (benchmarks/issue21/expert_gripper.py)",
 }
@@ -148,6 +162,13 @@ def main():
         p = os.path.join(a.root, "variants", name, "roll", "rollouts.json")
         if os.path.isfile(p):
             variants[name] = _rollout(p, what, _budget(os.path.join(a.root, "variants", name, "lstm")))
+            sel = os.path.join(a.root, "variants", name, "lstm", "selection.json")
+            if os.path.isfile(sel):       # train ensemble --select: the candidates' validation closed loops
+                s = _read(sel)
+                variants[name]["selection"] = {
+                    "seed": s["seed"], "episodes": s["episodes"], "keep": s["select"],
+                    "candidates": {os.path.basename(c["run"]): c["successes"] for c in s["candidates"]},
+                    "kept": [os.path.basename(m) for m in s["members"]]}
     if variants:
         out["oracle_motion_variants_vision"] = variants
     for key, folder, names in (("diagnostics_vision", "diagnostics", DIAGNOSTICS),
