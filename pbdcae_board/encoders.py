@@ -72,11 +72,13 @@ def _image(bundle: Bundle, layout) -> np.ndarray | None:
 
 
 @register("fpga")
-def fpga(bundle: Bundle, bitstream: str, params_layout=None, arch_id=None, **_) -> Encoder:
+def fpga(bundle: Bundle, bitstream: str, params_layout=None, arch_id=None, beat_pixels=1, **_) -> Encoder:
+    """beat_pixels: deploy.json's, the pixels per MM2S beat the overlay's DMA and encoder take."""
     h, w, _ = bundle.input_shape
     image = _image(bundle, params_layout)
     try:
-        enc = FpgaEncoder(bitstream, h, w, bundle.feature_size, param_image=image, arch_id=arch_id)
+        enc = FpgaEncoder(bitstream, h, w, bundle.feature_size, param_image=image, arch_id=arch_id,
+                          beat_pixels=beat_pixels)
     except (FpgaError, ImportError) as exc:
         raise EncoderError(str(exc)) from None
     return Encoder("fpga", enc.integers)

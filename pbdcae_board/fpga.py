@@ -17,9 +17,14 @@ image (pbdcae_board/params.py) once, in contiguous memory, writes its physical a
 runs the load protocol there described before the first frame.  The offsets come from the
 .hwh's register list where PYNQ has one (params_1/params_2/mode), else the layout above.
 
-A frame is height x width 32-bit beats, R in bits 7:0, G 15:8, B 23:16 (the DMA's MM2S
-length ends the stream with TLAST); the answer is `features` beats, each a sign-extended
-32-bit integer, the last with TLAST (the S2MM transfer ends there).
+A frame is height x width 32-bit pixel words, R in bits 7:0, G 15:8, B 23:16, sent as beats of
+beat_pixels (deploy.json: 1, 2 or 4, the planner's choice) words, pixel k of a beat in bits
+32k .. 32k+23 (the DMA's MM2S stream is 32 x beat_pixels bits wide and reads memory little-endian,
+so the buffer's bytes are the same at every width: only its shape, its length and the check
+against the .hwh's DMA change).  The kernel reads exactly H*W / beat_pixels beats (axis_to_pixels
+static_asserts whole beats), so a frame that is not whole beats is refused, never padded.  The
+DMA's MM2S length ends the stream with TLAST; the answer is `features` beats, each a
+sign-extended 32-bit integer, the last with TLAST (the S2MM transfer ends there).
 """
 from __future__ import annotations
 
@@ -39,26 +44,46 @@ ENCODER_IP = "encoder"           # cell names of vivado/build_bd.tcl
 DMA_IP = "dma"
 ENCODER_VLNV = "xilinx.com:hls:pbdcae_encoder"
 DEFAULT_TIMEOUT_S = 1.0          # a paper frame takes ~0.1-10 ms; a second means the stream is stuck
+BEAT_PIXELS = (1, 2, 4)          # pixels per MM2S beat the generator offers (hls/plan.py BEAT_PIXELS)
 
 
 class FpgaError(RuntimeError):
     """A board-side failure, one line naming the file, IP or channel."""
 
 
-def pack_frame(frame: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """uint8 (H, W, 3) RGB -> uint32 (H*W,) beats: R | G << 8 | B << 16."""
+def beat_problem(beat_pixels, height: int, width: int) -> str | None:
+    """Why a design's beat cannot carry this frame (one line), or None: the beat must be one the
+    generator offers and the frame whole beats (the kernel reads exactly H*W / beat_pixels)."""
+    if isinstance(beat_pixels, bool) or not isinstance(beat_pixels, int) or beat_pixels not in BEAT_PIXELS:
+        return f"beat_pixels {beat_pixels!r}: expected one of {', '.join(map(str, BEAT_PIXELS))}"
+    if (height * width) % beat_pixels:
+        return (f"beat_pixels {beat_pixels}: the {height}x{width} frame's {height * width} pixels are not whole "
+                f"beats (the encoder reads exactly pixels / beat_pixels beats)")
+    return None
+
+
+def pack_frame(frame: np.ndarray, out: np.ndarray | None = None, beat_pixels: int = 1) -> np.ndarray:
+    """uint8 (H, W, 3) RGB -> uint32 (H*W / beat_pixels, beat_pixels): one row per MM2S beat, pixel
+    k of a beat in its k-th 32-bit word (bits 32k .. 32k+23 of the beat), R | G << 8 | B << 16."""
     f = np.asarray(frame)
     if f.dtype != np.uint8 or f.ndim != 3 or f.shape[2] != 3:
         raise FpgaError(f"frame: {f.dtype} {f.shape}, expected uint8 (H, W, 3) RGB")
-    beats = out if out is not None else np.empty(f.shape[0] * f.shape[1], np.uint32)
+    problem = beat_problem(beat_pixels, f.shape[0], f.shape[1])
+    if problem:
+        raise FpgaError(f"frame: {problem}")
+    shape = (f.shape[0] * f.shape[1] // beat_pixels, beat_pixels)
+    beats = out if out is not None else np.empty(shape, np.uint32)
+    if beats.shape != shape or beats.dtype != np.uint32:
+        raise FpgaError(f"frame buffer: {beats.dtype} {beats.shape}, expected uint32 {shape}")
+    words = beats.reshape(-1)                       # a view: the buffer is C-contiguous
     flat = f.reshape(-1, 3).astype(np.uint32)
-    np.bitwise_or(flat[:, 0], flat[:, 1] << 8, out=beats)
-    beats |= flat[:, 2] << 16
+    np.bitwise_or(flat[:, 0], flat[:, 1] << 8, out=words)
+    words |= flat[:, 2] << 16
     return beats
 
 
 def unpack_frame(beats: np.ndarray, height: int, width: int) -> np.ndarray:
-    """The inverse of pack_frame (what the encoder's axis_to_pixels reads)."""
+    """The inverse of pack_frame, at any beat width (what the encoder's axis_to_pixels reads)."""
     b = np.asarray(beats, np.uint32).reshape(height, width)
     return np.stack([(b & 0xFF), (b >> 8) & 0xFF, (b >> 16) & 0xFF], axis=2).astype(np.uint8)
 
@@ -83,9 +108,15 @@ class FpgaEncoder:
 
     def __init__(self, bitstream: str, height: int, width: int, features: int, overlay=None, allocate=None,
                  timeout_s: float = DEFAULT_TIMEOUT_S, param_image: np.ndarray | None = None,
-                 arch_id: str | None = None):
-        """arch_id: deploy.json's; the .hwh beside the bitstream must carry it (check_arch)."""
+                 arch_id: str | None = None, beat_pixels: int = 1):
+        """arch_id: deploy.json's; the .hwh beside the bitstream must carry it (check_arch).
+        beat_pixels: deploy.json's (project.json's, the planner's choice); the .hwh's DMA must
+        have a MM2S stream of 32 x beat_pixels bits where it lists one (check_beat)."""
+        problem = beat_problem(beat_pixels, height, width)
+        if problem:                              # before any overlay loads: the manifest is wrong
+            raise FpgaError(f"deploy.json: {problem}")
         self.height, self.width, self.features, self.timeout_s = height, width, features, timeout_s
+        self.beat_pixels = beat_pixels
         if arch_id is not None and os.path.isfile(_hwh(bitstream)):
             check_arch(_hwh(bitstream), arch_id)
         if overlay is None:
@@ -98,11 +129,12 @@ class FpgaEncoder:
         vlnv = str(overlay.ip_dict[ENCODER_IP].get("type", ""))
         if not vlnv.startswith(ENCODER_VLNV):
             raise FpgaError(f"{_hwh(bitstream)}: IP 'encoder' is {vlnv!r}, expected {ENCODER_VLNV}")
+        check_beat(overlay.ip_dict[DMA_IP], beat_pixels, _hwh(bitstream))
         self.overlay = overlay
         self.ip = getattr(overlay, ENCODER_IP)
         self.dma = getattr(overlay, DMA_IP)
-        beats = height * width
-        self.inputs = [allocate(shape=(beats,), dtype=np.uint32) for _ in range(2)]
+        beats = height * width // beat_pixels
+        self.inputs = [allocate(shape=(beats, beat_pixels), dtype=np.uint32) for _ in range(2)]
         self.outputs = [allocate(shape=(features,), dtype=np.int32) for _ in range(2)]
         self.pending: list[int] = []            # buffer slots in flight, oldest first
         self.slot = 0
@@ -164,7 +196,7 @@ class FpgaEncoder:
             raise FpgaError(f"frame: shape {f.shape}, the encoder takes ({self.height}, {self.width}, 3)")
         k = self.slot
         self.slot ^= 1
-        pack_frame(f, self.inputs[k])
+        pack_frame(f, self.inputs[k], self.beat_pixels)
         if self.pending:                         # the channels take one transfer at a time
             _wait(self.dma.sendchannel, "MM2S", self.timeout_s)
         if not self.pending:
@@ -202,6 +234,24 @@ def _register_offsets(ip: dict) -> dict:
         return default
     return {"params_lo": at("params_1", "params", default=PARAMS_LO), "params_hi": at("params_2", default=PARAMS_HI),
             "mode": at("mode", default=MODE)}
+
+
+def check_beat(dma: dict, beat_pixels: int, hwh: str) -> None:
+    """The DMA cell's MM2S stream (PYNQ's ip_dict 'parameters', read from the .hwh) must be the
+    32 x beat_pixels bits the encoder's pixels_in takes: a narrower or wider DMA would hand the
+    encoder beats of another shape (wrong pixels, not an error).  A handoff that lists no
+    parameters (an old PYNQ) is not checked."""
+    par = dma.get("parameters") or {}
+    width = par.get("c_m_axis_mm2s_tdata_width", par.get("C_M_AXIS_MM2S_TDATA_WIDTH"))
+    if width is None:
+        return
+    try:
+        bits = int(width)
+    except (TypeError, ValueError):
+        bits = None
+    if bits != 32 * beat_pixels:
+        raise FpgaError(f"{hwh}: the DMA's MM2S stream is {width} bits, but deploy.json's beat_pixels "
+                        f"{beat_pixels} needs {32 * beat_pixels}: the overlay was built for another beat (deploy again)")
 
 
 def check_arch(hwh: str, arch_id: str) -> None:

@@ -25,6 +25,7 @@ import numpy as np                                   # noqa: E402
 from golden import LstmRuntime, read_bundle          # noqa: E402
 from pbdcae_board.encoders import EncoderError, make  # noqa: E402
 from pbdcae_board.episode import episode_problem, whole_attribute  # noqa: E402
+from pbdcae_board.fpga import beat_problem           # noqa: E402
 from pbdcae_board.loop import BoardPolicy            # noqa: E402
 
 
@@ -52,6 +53,12 @@ def read_manifest(path: str) -> dict:
         man = json.load(fh)
     if not (isinstance(man, dict) and all(isinstance(man.get(k), str) for k in ("project", "board"))):
         raise ValueError("not a deploy manifest with 'project' and 'board'")
+    shape = man.get("input_shape")
+    if not (isinstance(shape, list) and len(shape) == 3 and all(isinstance(v, int) for v in shape)):
+        raise ValueError(f"input_shape {shape!r}: expected [H, W, 3]")
+    problem = beat_problem(man.get("beat_pixels", 1), shape[0], shape[1])   # before issue 26: 1
+    if problem:
+        raise ValueError(problem)
     return man
 
 
@@ -60,7 +67,7 @@ def encoder(backend: str, bundle, manifest: dict, args):
     cpu takes the CPU encoder when the overlay does not load."""
     layout = manifest.get("params") or []
     options = {"fpga": {"bitstream": os.path.join(HERE, "overlay", "pbdcae.bit"), "params_layout": layout,
-                        "arch_id": manifest.get("arch_id")},
+                        "arch_id": manifest.get("arch_id"), "beat_pixels": manifest.get("beat_pixels", 1)},
                "cpu": {"folder": os.path.join(HERE, "cpu"), "isa": args.isa, "threads": args.threads},
                "csim": {"folder": os.path.join(HERE, "csim"), "module": manifest.get("csim_module") or "",
                         "params_layout": layout}}

@@ -2,12 +2,15 @@
 (allocate -> buffer with physical_address/flush/invalidate; Overlay.ip_dict and IP attributes;
 DefaultIP.read/write; AxiDMA sendchannel/recvchannel with transfer(array, start=0, nbytes=0),
 wait(), idle, running, error, transferred), with the fabric behind it being the project's
-C-sim: a frame is run when the encoder is started and both DMA channels hold a transfer."""
+C-sim: a frame is run when the encoder is started and both DMA channels hold a transfer.
+
+The DMA's MM2S is `beat_pixels` x 32 bits wide, as vivado/build_bd.tcl configures it and the
+.hwh lists it (ip_dict parameters, lower case as PYNQ reads them): it reads the buffer's bytes
+little-endian into beats of that width, and the encoder's axis_to_pixels takes pixel k of a beat
+from bits 32k .. 32k+23; both are written out here, not imported from the driver."""
 from __future__ import annotations
 
 import numpy as np
-
-from pbdcae_board.fpga import unpack_frame
 
 # The Vitis HLS s_axilite register map of the encoder's `control` bundle, written out here as the
 # tool documents it (UG1399, and the xpbdcae_encoder_hw.h it generates), not imported from the
@@ -121,9 +124,12 @@ class FakeChannel:
             nbytes = array.nbytes - start
         if nbytes > MAX_DMA_BYTES:
             raise ValueError(f"Transfer size is {nbytes} bytes, which exceeds the maximum DMA buffer size")
-        if (array.physical_address + start) % 4:
+        align = self.dma.mm2s_bytes if self.name == "sendchannel" else 4     # no DRE: the memory-map width
+        if (array.physical_address + start) % align:
             raise RuntimeError("DMA does not support unaligned transfers")
         self.active = (array, nbytes)
+        if self.name == "sendchannel":
+            self.dma.sent.append(bytes(np.asarray(array).view(np.uint8).reshape(-1)[start:start + nbytes]))
         self.dma.pump()
 
     def wait(self):
@@ -131,9 +137,28 @@ class FakeChannel:
             raise AssertionError(f"{self.name}.wait() called on a busy channel: it would never return")
 
 
+def axis_pixels(data: bytes, beat_pixels: int, height: int, width: int) -> np.ndarray:
+    """What pixels_in receives from an MM2S transfer of `data`: beats of 32 x beat_pixels bits, byte
+    i of a beat in bits 8i+7:8i (AXI is little-endian), pixel k of a beat in bits 32k+23:32k with
+    bits 32k+31:32k+24 zero -> uint8 (H, W, 3)."""
+    beat_bytes = 4 * beat_pixels
+    assert len(data) % beat_bytes == 0, f"{len(data)} bytes are not whole {8 * beat_bytes}-bit beats"
+    out = np.zeros((height * width, 3), np.uint8)
+    for b in range(len(data) // beat_bytes):
+        beat = int.from_bytes(data[b * beat_bytes:(b + 1) * beat_bytes], "little")
+        for k in range(beat_pixels):
+            word = (beat >> (32 * k)) & 0xFFFF_FFFF
+            assert not word >> 24, f"beat {b} pixel {k}: bits 31:24 of a pixel word must be zero"
+            out[b * beat_pixels + k] = (word & 0xFF, (word >> 8) & 0xFF, (word >> 16) & 0xFF)
+    return out.reshape(height, width, 3)
+
+
 class FakeDma:
-    def __init__(self, fabric):
+    def __init__(self, fabric, beat_pixels=1):
         self.fabric = fabric
+        self.mm2s_bytes = 4 * beat_pixels     # c_m_axi_mm2s_data_width / 8 (= the stream's width here)
+        self.beat_pixels = beat_pixels
+        self.sent: list[bytes] = []           # the bytes of every MM2S transfer, as the DMA read them
         self.sendchannel = FakeChannel(self, "sendchannel")
         self.recvchannel = FakeChannel(self, "recvchannel")
         self.frames_run = 0
@@ -147,11 +172,9 @@ class FakeDma:
         send = self.sendchannel.active
         if send is not None and len(self.queue) < 2 and not (ip.holding_done and self.queue):
             array, nbytes = send
-            if nbytes != f.height * f.width * 4 or array.dtype != np.uint32:
-                return                        # a short or odd frame: the encoder waits for more beats
-            beats = np.asarray(array).view(np.uint32)[: f.height * f.width]
-            assert not np.any(beats >> 24), "bits 31:24 of a pixel beat must be zero"
-            self.queue.append(f.run(unpack_frame(beats, f.height, f.width)))
+            if nbytes != f.height * f.width * 4:
+                return                        # a short or long frame: the encoder waits for more beats
+            self.queue.append(f.run(axis_pixels(self.sent[-1], self.beat_pixels, f.height, f.width)))
             self.sendchannel.active, self.sendchannel.transferred = None, nbytes
         recv = self.recvchannel.active
         if recv is not None and self.queue and not ip.holding_done:
@@ -169,17 +192,26 @@ class FakeDma:
 class FakeOverlay:
     """FakeOverlay(run, height, width): run(frame uint8 (H, W, 3)) -> the feature integers."""
 
-    def __init__(self, run, height, width, ip_dict=None, stuck=False, load=None, param_words=0):
+    def __init__(self, run, height, width, ip_dict=None, stuck=False, load=None, param_words=0, beat_pixels=1,
+                 dma_parameters=True):
         """load(image uint64): the fabric's m_axi reading the parameter image in a load run (the
-        C-sim's set_params); param_words: the image's size the IP reads."""
+        C-sim's set_params); param_words: the image's size the IP reads; beat_pixels: the pixels of
+        one MM2S beat (the design's pixels_in); dma_parameters: the .hwh lists the DMA's parameters."""
         self.run_frame, self.height, self.width, self.stuck = run, height, width, stuck
         self.load, self.param_words, self.loads = load, param_words, 0
+        dma = {"type": "xilinx.com:ip:axi_dma:7.1", "phys_addr": 0xA0010000}
+        if dma_parameters:                    # as vivado/build_bd.tcl sets them (PYNQ's lower-case names)
+            dma["parameters"] = {"c_include_sg": "0", "c_sg_length_width": "26", "c_include_mm2s": "1",
+                                 "c_include_s2mm": "1", "c_include_mm2s_dre": "0",
+                                 "c_m_axi_mm2s_data_width": str(32 * beat_pixels),
+                                 "c_m_axis_mm2s_tdata_width": str(32 * beat_pixels),
+                                 "c_s_axis_s2mm_tdata_width": "32"}
         self.ip_dict = ip_dict if ip_dict is not None else {
             "encoder": {"type": "xilinx.com:hls:pbdcae_encoder:1.0", "phys_addr": 0xA0000000,
                         "registers": CONTROL_REGISTERS},
-            "dma": {"type": "xilinx.com:ip:axi_dma:7.1", "phys_addr": 0xA0010000}}
+            "dma": dma}
         self.encoder = FakeEncoderIp(with_params=load is not None)
-        self.dma = FakeDma(self)
+        self.dma = FakeDma(self, beat_pixels)
 
     def run(self, frame):
         """One run of the block: the mode register as the run starts decides whether it loads."""

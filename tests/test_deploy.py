@@ -69,6 +69,7 @@ def test_dry_run_folder_runs_the_whole_loop_without_torch(lab, tmp_path):
               "host/lstm.npz", "host/policy.json", "deploy.json", "README.md"):
         assert (dep / f).is_file(), f
     assert not (dep / "overlay").exists() and any((dep / "csim").iterdir())
+    assert json.loads((dep / "deploy.json").read_text())["beat_pixels"] == 1     # 23 x 21: one pixel a beat
     # a clean interpreter, the deploy folder only: torch must not be imported, nor pbdcae_gen
     probe = ("import runpy, sys; sys.argv = ['run_policy.py', '--backend', 'csim', '--data', %r, '--episode', '0', "
              "'--steps', '20']\ntry:\n    runpy.run_path('run_policy.py', run_name='__main__')\nfinally:\n"

@@ -206,6 +206,8 @@ def deploy(project: str, out: str, no_bitstream: bool = False, force: bool = Fal
                 # the parameter image's layout: the driver builds the image from bundle.pbb and loads it
                 "params": man.get("params") or [],
                 "input_shape": man["input_shape"], "features": man["features"],
+                # pixels per MM2S beat: the driver packs frames for it and checks the .hwh's DMA
+                "beat_pixels": man.get("beat_pixels", 1),
                 "bitstream": not no_bitstream, "csim_module": csim_module, "files": files,
                 # whose overlay this is: its pbdcae_id is that project's, not this bundle's
                 "overlay_from": None if other is None else {
