@@ -2,7 +2,10 @@
 structure the kernels generate (hw/hls_templates) and written out here term by term: a changed
 constant or formula in hls/resources.py or hls/kinds.py fails one of these, not just a trend.
 Also the budget edge of the planner, the cycle model's assumed pipeline depths, FINN's published
-formulas, and the paper preset's two plans within a stated band (all figures: estimates)."""
+formulas, and the paper preset's two plans within a stated band (all figures: estimates).
+Issue 26, second pass: the counts include the pipeline registers of each II=1 loop at its
+assumed depth, the registered read port of every LUTRAM, the loops' counters, valid bits, FSM
+and handshakes, and the top's s_axilite and AXI4-Stream register slices."""
 from __future__ import annotations
 
 import math
@@ -25,17 +28,30 @@ def test_popcount_of_one_limb_is_its_chunks_and_its_fixed_tree():
     # q0+q1 (24: 5 bits) = 5; +q2 (48, 16: 6 bits) = 6  ->  15 + 8 + 4 + 5 + 6 = 38 LUT, 10 adders.
     t = R.popcount_tree(64)
     assert (t["chunk_luts"], t["adder_luts"], t["adders"], t["levels"]) == (33, 38, 10, 4)
+    # Registered at depth 6: two tree stages (6 - 4), so one cut after level 2 (tree_cuts).  The
+    # values crossing it: q0 = (c0+c1)+(c2+c3) <= 24 (5 bits) and q1 (5 bits) into q0+q1 at level 3,
+    # (c8+c9)+c10 <= 16 (5 bits) into the root at level 4 -> 15 bits.  The chunk counts: 11 x 3 bits.
+    assert R.tree_cuts(4, 2) == (2,) and R.tree_cuts(9, 2) == (4,) and R.tree_cuts(1, 2) == () and R.tree_cuts(4, 1) == ()
+    t = R.popcount_tree(64, (2,))
+    assert (t["chunk_bits"], t["cut_bits"]) == (33, 15)
 
 
 def test_popcount_across_limbs_adds_a_limb_level():
     # 128 lanes: two limbs as above (66 + 76) and one limb adder of 7 bits (64 + 64).
     t = R.popcount_tree(128)
     assert (t["chunk_luts"], t["adder_luts"], t["adders"], t["levels"]) == (66, 83, 21, 5)
-    # 7 lanes: a 6-lane chunk (3 LUT) and a lone lane (a wire), one 3-bit adder
-    assert R.popcount_tree(7) == {"chunk_luts": 3, "adder_luts": 3, "adders": 1, "levels": 1}
+    # cut after level 3: per limb q0+q1 <= 48 (6 bits) and (c8+c9)+c10 <= 16 (5 bits) -> 2 x 11
+    assert R.popcount_tree(128, (3,))["cut_bits"] == 22
+    # 7 lanes: a 6-lane chunk (3 LUT) and a lone lane (a wire, 1 bit), one 3-bit adder
+    assert R.popcount_tree(7) == {"chunk_luts": 3, "adder_luts": 3, "adders": 1, "levels": 1, "chunk_bits": 4,
+                                  "cut_bits": 0}
     # 12 lanes: two chunks and one adder; 2 lanes: one chunk of a 2-bit count, no adder
-    assert R.popcount_tree(12) == {"chunk_luts": 6, "adder_luts": 3, "adders": 1, "levels": 1}
-    assert R.popcount_tree(2) == {"chunk_luts": 2, "adder_luts": 0, "adders": 0, "levels": 0}
+    assert R.popcount_tree(12) == {"chunk_luts": 6, "adder_luts": 3, "adders": 1, "levels": 1, "chunk_bits": 6,
+                                   "cut_bits": 0}
+    assert R.popcount_tree(2) == {"chunk_luts": 2, "adder_luts": 0, "adders": 0, "levels": 0, "chunk_bits": 2,
+                                  "cut_bits": 0}
+    # conv4 of the max plan, 1152 lanes: 9 levels cut after 4, where the 18 limb counts (7 bits) cross
+    assert R.popcount_tree(1152, (4,))["cut_bits"] == 18 * 7
 
 
 def test_pixel_lanes_are_a_tree_of_growing_adders():
@@ -56,19 +72,46 @@ def test_mvau_parts_are_the_counts_of_its_structure():
     parts = R.mvau_cost(_small_mvau())
     c = {k: (v.lut, v.ff, v.bram18) for k, v in parts.items()}
     # lanes, per PE: XNOR 3 LUT (two lanes a LUT6) + one 6-lane chunk 3 LUT; registers: the
-    # chunk count (3) and the limb count (7)
-    assert c["lanes"] == (2 * (3 + 3), 2 * (3 + 7), 0)
+    # chunk count (3 bits), which is the popcount (no adder, so no cut and no sum register)
+    assert c["lanes"] == (2 * (3 + 3), 2 * 3, 0)
     assert c["accumulators"] == (2 * 4, 2 * 4, 0)
-    # compare 4 bits per PE, 1 FF for the bit; a 4-bit x 2-word LUTRAM ROM: 4 LUT per PE
-    assert c["thresholds"] == (2 * 4 + 2 * 4, 2, 0)
+    # compare 4 bits per PE, 1 FF for the bit; a 4-bit x 2-word LUTRAM ROM: 4 LUT per PE and
+    # its registered read, 4 FF per PE
+    assert c["thresholds"] == (2 * 4 + 2 * 4, 2 + 2 * 4, 0)
     # SF 2: a 2:1 mux of 6 bits (6 LUT) and the nf == 0 select (6); 2 registered words
     assert c["input buffer"] == (12, 12, 0)
     assert c["output word"] == (4, 4, 0)
-    # one 8-bit limb per PE, 4 deep: 8 LUT each
-    assert c["weight ROM"] == (16, 0, 0)
-    assert c["control"] == (R.STAGE_LUT, R.STAGE_FF, 0)
+    # one 8-bit limb per PE, 4 deep: 8 LUT each, and its 8-bit registered read
+    assert c["weight ROM"] == (16, 16, 0)
+    # pipeline (depth 6): x (6 bits) waits a stage for its weight word; nf (1 bit) and the three
+    # flags ride through the 5 stage boundaries: 6 + 4 x 5
+    assert c["pipeline"] == (0, 26, 0)
+    # control: i over 1 x 2 x 2 = 4 iterations (3 bits: 3 LUT incrementer + 1 LUT exit test, 3 FF);
+    # sf, nf and tile are `unsigned` (SF, NF, SF x NF > 1): 32 LUT + a 32-bit wrap test (6 LUT6 and
+    # one to join them) and 32 FF each; valid bits of 6 stages: 5 FF, 5 LUT; FSM 7 LUT 4 FF;
+    # two stream ports, 2 LUT each
+    assert c["control"] == ((3 + 1) + 3 * (32 + 7) + 5 + 7 + 2 * 2, 3 + 3 * 32 + 5 + 4, 0) == (137, 108, 0)
     total = sum((v for v in parts.values()), R.Cost())
-    assert (total.lut, total.ff) == (188, 196)
+    assert (total.lut, total.ff) == (205, 190)
+
+
+def test_loop_control_top_and_stream_slices_are_their_counts():
+    # a 6-bit test against a constant is one LUT6, 7..36 bits a LUT6 per 6 bits and one to join
+    assert [R.eq_luts(b) for b in (1, 6, 7, 12, 32)] == [1, 1, 3, 3, 7]
+    # 100 iterations (7 bits), no index, depth 3, two ports: (7 + 3) + 2 + 7 + 4 LUT; 7 + 2 + 4 FF
+    assert R.loop_control(100, (), 3) == R.Cost(lut=23, ff=13)
+    # AXI4-Stream register slice of a 64-bit beat: payload 64 + TKEEP 8 + TSTRB 8 + TLAST = 81,
+    # two entries + 2 state FF, one LUT a bit + 4
+    assert R.axis_regslice(64) == R.Cost(lut=85, ff=164)
+    assert R.axis_regslice(32) == R.Cost(lut=45, ff=84)
+    # s_axilite with ap_ctrl's 11 bits: FSMs 5 + address 6 + read data 32 FF; one word, no mux,
+    # one write decode LUT
+    assert R.axilite_cost([R.CTRL_REGISTER_BITS]) == R.Cost(lut=1, ff=54)
+    # the top of a 2-pixel-beat plan of 17 processes: those, plus 2 LUT and 2 FF of sync a process
+    assert R.top_cost([64, 32], [11], 17) == R.Cost(lut=1 + 85 + 45 + 34, ff=54 + 164 + 84 + 34)
+    # a LUTRAM registers its read port; a block RAM does not
+    assert R.memory_cost(24, 100, "lutram") == R.Cost(lut=24 * 2, ff=24)
+    assert R.memory_cost(24, 100, "bram").ff == 0
 
 
 def test_weight_roms_are_sized_by_their_element_type():
@@ -82,32 +125,42 @@ def test_weight_roms_are_sized_by_their_element_type():
 
 
 def test_window_parts():
-    # 10 columns of 4-channel binary pixels, SIMD 2 (a tap split in 2 words): a 9:1 tap mux of
+    # 6 x 10 map of 4-channel binary pixels, SIMD 2 (a tap split in 2 words): a 9:1 tap mux of
     # 4 bits (3 LUT levels of 4:1 each bit: 12) and a 2:1 word mux of 2 bits (2), padding masks
     # 3 x 4; registers 9 taps x 4 + the 2-bit word; each line row 4 bits x 10 words dual-port
-    # LUTRAM: 2 LUT a bit -> 8, two rows
-    w = R.window_cost(10, 4, 1, 2)
+    # LUTRAM: 2 LUT a bit -> 8, and its 4-bit registered read, two rows
+    w = R.window_cost(6, 10, 4, 1, 2)
     assert (w["window"].lut, w["window"].ff) == (12 + 2 + 12, 38)
-    assert (w["line buffer"].lut, w["line buffer"].bram18) == (16, 0)
+    assert (w["line buffer"].lut, w["line buffer"].ff, w["line buffer"].bram18) == (16, 8, 0)
+    # control: 6 x 10 x 18 words + 6 + 10 + 1 = 1097 iterations (11 bits: 11 + 3 LUT); r 3 bits,
+    # c 4, k over 18 words 5, ky 2, kx 2, part over 2 words 1 (each its width + 1 LUT); 3 stages:
+    # 2 valid bits; FSM 7 LUT 4 FF; two ports 4 LUT
+    assert (w["control"].lut, w["control"].ff) == (14 + 4 + 5 + 6 + 3 + 3 + 2 + 2 + 7 + 4, 11 + 3 + 4 + 5 + 2 + 2 + 1 + 2 + 4)
     # whole taps: SIMD 12 = 3 taps a word, 3 words a pixel: a 3:1 mux per 12-bit word (12 LUT)
-    assert R.window_cost(10, 4, 1, 12)["window"].lut == 12 + 12
+    assert R.window_cost(6, 10, 4, 1, 12)["window"].lut == 12 + 12
 
 
 def test_pool_parts():
-    # 4 output columns of 8 channels: row run 8 bits x 4 words dual-port (16 LUT); 3 LUT and 3 FF a channel
-    p = R.pool_cost(4, 8)
-    assert (p["row runs"].lut, p["or"].lut, p["or"].ff) == (16, 24, 24)
+    # a 10 x 10 map, 4 output columns of 8 channels: row run 8 bits x 4 words dual-port (16 LUT,
+    # 8 FF registered read); 3 LUT and 3 FF a channel; control: 100 iterations (7 bits: 7 + 3 LUT),
+    # r and c 4 bits each (4 + 1 LUT), 2 valid bits, FSM, two ports
+    p = R.pool_cost(10, 10, 8)
+    assert (p["row runs"].lut, p["row runs"].ff, p["or"].lut, p["or"].ff) == (16, 8, 24, 24)
+    assert (p["control"].lut, p["control"].ff) == (10 + 5 + 5 + 2 + 7 + 4, 7 + 4 + 4 + 2 + 4)
 
 
 def test_resize_parts_follow_the_landing_slots():
     # 256 -> 49 bits: gcd 1, 49 landing slots -> 3 LUT levels of 4:1 (64 >= 49), one load/shift
     # choice: (256 + 49) x 4 LUT, 305 FF
-    a = R.adapter_cost(256, 49)
+    a = R.adapter_cost(256, 49, 305)
     assert (a["buffer"].lut, a["buffer"].ff) == (305 * 4, 305)
+    # control: 305 iterations (9 bits: 9 + 3 LUT), the fill level over 305 slots (9 bits), 1 valid
+    # bit, FSM, two ports
+    assert (a["control"].lut, a["control"].ff) == (12 + 12 + 1 + 7 + 4, 9 + 9 + 1 + 4)
     # 64 -> 32: OutBits divides InBits, no shifter: one LUT a bit
-    assert R.adapter_cost(64, 32)["buffer"].lut == 96
+    assert R.adapter_cost(64, 32, 3)["buffer"].lut == 96
     # 256 -> 448: gcd 64, 7 slots -> 2 levels
-    assert R.adapter_cost(256, 448)["buffer"].lut == 704 * 3
+    assert R.adapter_cost(256, 448, 9)["buffer"].lut == 704 * 3
 
 
 def test_fifo_cost_is_srl32_per_bit_and_block_ram_past_32():
@@ -203,20 +256,26 @@ def test_the_planner_takes_a_target_plan_at_its_budget_and_refuses_it_just_below
 
 
 # ------------------------------------------------------------------ the paper preset's plans
+@pytest.fixture(scope="module")
+def paper_plans():
+    """The paper preset's default (100 fps) and max (budget 0.7) zcu102 plans at 200 MHz."""
+    bundle = model_to_bundle(get_model("paper"))
+    zcu = board("zcu102")
+    return bundle, {"default": planner.plan_for_target(bundle, zcu, 100, 200.0),
+                    "max": planner.plan_max(bundle, zcu, 200.0, budget=0.7)}
+
+
 @pytest.mark.slow
-def test_paper_plans_stay_in_their_stated_bands():
+def test_paper_plans_stay_in_their_stated_bands(paper_plans):
     """Golden estimates (docs/architecture.md): the default and max zcu102 plans of the paper
     preset, each within 3 % of the figures written there (estimates; the band absorbs FIFO sizing
     moving a stream by a few words, not a changed cost formula)."""
-    bundle = model_to_bundle(get_model("paper"))
-    zcu = board("zcu102")
-    default = planner.plan_for_target(bundle, zcu, 100, 200.0)
-    best = planner.plan_max(bundle, zcu, 200.0, budget=0.7)
-    bands = {"default": (default, GOLDEN["default"]), "max": (best, GOLDEN["max"])}
-    for name, (p, want) in bands.items():
+    bundle, plans = paper_plans
+    default, best = plans["default"], plans["max"]
+    for name, p in plans.items():
         used = p.used()
         for r in ("lut", "ff", "bram36"):
-            assert abs(used[r] / want[r] - 1) <= 0.03, (name, r, used[r], want[r])
+            assert abs(used[r] / GOLDEN[name][r] - 1) <= 0.03, (name, r, used[r], GOLDEN[name][r])
     assert best.throughput.run.fps(200.0) >= 9000
     assert best.fractions()["lut"] <= 0.7
     assert best.plan.beat_pixels == 2 and best.plan.dma_slack(best.throughput.run.period) >= 0.10
@@ -229,9 +288,47 @@ def test_paper_plans_stay_in_their_stated_bands():
             assert twice is None or twice.matrix(m.name).rom_bram36() > m.rom_bram36(), m.name
 
 
-# the random paper-preset model of conftest, zcu102 at 200 MHz (issue 26's closing figures)
-GOLDEN = {"default": {"lut": 29_561, "ff": 61_171, "bram36": 407},
-          "max": {"lut": 98_297, "ff": 96_589, "bram36": 402}}
+# the random paper-preset model of conftest, zcu102 at 200 MHz (issue 26's closing figures; the
+# resource model of its second pass: pipeline registers, LUTRAM read registers, loop control, top)
+GOLDEN = {"default": {"lut": 25_565, "ff": 48_733, "bram36": 407},
+          "max": {"lut": 88_178, "ff": 106_688, "bram36": 402}}
+
+
+def _kind_ratios(plans) -> dict[tuple[str, str], dict[str, float]]:
+    """estimate / structural count of every stage kind (and the FIFOs and the top) of each plan."""
+    out = {}
+    for name, p in plans.items():
+        cost = kinds.plan_cost(p.plan)
+        groups: dict[str, list[R.Cost]] = {}
+        for sc in cost.stages:
+            g = groups.setdefault(sc.kind, [R.Cost(), R.Cost()])
+            g[0], g[1] = g[0] + sc.structural, g[1] + sc.total
+        fifo = sum(cost.fifos.values(), R.Cost())
+        groups["fifo"] = [fifo, fifo.calibrated()]
+        groups["top"] = [cost.top, cost.top.calibrated()]
+        for kind, (structural, estimate) in groups.items():
+            out[(name, kind)] = {r: getattr(estimate, r) / getattr(structural, r) for r in ("lut", "ff")
+                                 if getattr(structural, r)}
+    return out
+
+
+@pytest.mark.slow
+def test_every_kinds_lut_estimate_is_within_25_percent_of_its_structural_count(paper_plans):
+    """Issue 26's goal, LUT: on the paper preset's default and max plans every kind's estimate is
+    within +-25 % of the count of its structure (the calibration left after the second pass)."""
+    ratios = _kind_ratios(paper_plans[1])
+    assert {k for _, k in ratios} == set(kinds.KINDS) | {"fifo", "top"}
+    for key, r in ratios.items():
+        assert abs(r["lut"] - 1) <= 0.25, (key, r["lut"])
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 26 goal not met for FF: the published designs' flip-flops are "
+                                       "1.57x the structural count of their rebuild (calibration.fitted_scale)")
+def test_every_kinds_ff_estimate_is_within_25_percent_of_its_structural_count(paper_plans):
+    ratios = _kind_ratios(paper_plans[1])
+    for key, r in ratios.items():
+        assert abs(r["ff"] - 1) <= 0.25, (key, r["ff"])
 
 
 def test_the_estimate_table_prints_finns_formulas_beside_the_model():

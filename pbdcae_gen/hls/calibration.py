@@ -6,9 +6,14 @@ the question a plan asks), and compared with the published post-place utilizatio
 BNN-PYNQ's finn-hlslib kernels, not ours (a generic multiply-add popcount, their own window
 and pool units, weights loaded at run time into ap_uint<SIMD> block RAMs): the fit says how
 much a post-place total exceeds a structural count of that shape of datapath, nothing more.  The
-published totals include the design's shell (AXI master, interconnect, reset), which our top
-constant does not; CALIBRATION in resources.py is the geometric mean of published / model over
-these designs, so it absorbs a shell of that size.  docs/architecture.md prints the table."""
+rebuild has what both their code and ours build (issue 26, second pass): the layers, the streams
+between them at their declared depths (top.cpp's STREAM pragmas, else 2) and their width
+converters (resize_words' count), the loops' control and pipeline registers, and the IP's own
+interfaces: its s_axilite register file (the arguments of BlackBoxJam) and its one m_axi bundle
+(hostmem, read and written: the m_axi adapter of resources.py) with the Mem2Stream and
+Stream2Mem loops.  The published totals also hold the block design's AXI interconnect and
+reset, which no code here describes; CALIBRATION in resources.py is the geometric mean of
+published / model over these designs, so it absorbs those.  docs/architecture.md prints the table."""
 from __future__ import annotations
 
 import math
@@ -26,33 +31,57 @@ class Published:
     device: str
     source: str
     layers: tuple          # ("conv", H, W, Cin, Cout, PE, SIMD, lane_bits, thresholds) | ("fc", MW, MH, PE, SIMD, thr)
-    pools: tuple           # (out_cols, channels) of each 2x2 max-pool
+    pools: tuple           # (in_rows, in_cols, out_cols, channels) of each 2x2 max-pool
+    streams: tuple         # (bits, depth) of each stream of DoCompute (top.cpp)
+    converters: tuple      # (in_bits, out_bits, words in) of each StreamingDataWidthConverter / width adapter
+    in_words: int          # 64-bit words Mem2Stream reads per frame, and Stream2Mem writes (out_words)
+    out_words: int
     lut: int
     ff: int
     bram36: float          # "Block RAM Tile" of the Vivado report: RAMB36 + RAMB18 / 2
     memory: str = "bram"   # where the design keeps weights and line buffers (BNN-PYNQ loads weights at
                            # run time into block RAM, so every PE's weight memory is BRAM however shallow)
 
-    def model(self, calibrated: bool = True) -> R.Cost:
-        total = R.Cost(lut=R.TOP_LUT, ff=R.TOP_FF)
-        for lay in self.layers:
+    def parts(self) -> dict[str, R.Cost]:
+        """The rebuild, part by part (uncalibrated)."""
+        out: dict[str, R.Cost] = {}
+
+        def put(name, parts):
+            for k, c in parts.items():
+                out[f"{name} {k}"] = c
+        processes = 2 + len(self.converters) + len(self.pools)        # Mem2Stream, Stream2Mem, ...
+        for i, lay in enumerate(self.layers):
             if lay[0] == "conv":
                 _, h, w, cin, cout, pe, simd, lb, thr = lay
                 mw = 9 * cin
                 shape = R.MvauShape(mw, cout, pe, simd, lb, _acc_bits(mw, lb), thr, limb_bits=simd,
-                                    rom_impl=self.memory)
-                parts = {**R.mvau_cost(shape), **{f"w {k}": v for k, v in R.window_cost(w, cin, lb, simd, self.memory).items()}}
+                                    rom_impl=self.memory, vectors=(h - 2) * (w - 2))    # no padding: (H-2)^2 outputs
+                put(f"L{i} window", R.window_cost(h, w, cin, lb, simd, self.memory))
+                processes += 2
             else:
                 _, mw, mh, pe, simd, thr = lay
                 shape = R.MvauShape(mw, mh, pe, simd, 1, _acc_bits(mw, 1), thr,
                                     out_bits=1 if thr else 16, limb_bits=simd,   # finn-hlslib: ap_uint<SIMD> words
                                     rom_impl=self.memory)
-                parts = R.mvau_cost(shape)
-            for c in parts.values():
-                total = total + c
-        for cols, ch in self.pools:
-            for c in R.pool_cost(cols, ch).values():
-                total = total + c
+                processes += 1
+            put(f"L{i} mvau", R.mvau_cost(shape))
+        for i, (rows, cols, out_cols, ch) in enumerate(self.pools):
+            put(f"pool{i}", R.pool_cost(rows, cols, ch, out_cols=out_cols))
+        for i, (a, b, words) in enumerate(self.converters):
+            put(f"converter{i}", R.adapter_cost(a, b, words + words * a // b))
+        for i, (bits, depth) in enumerate(self.streams):
+            out[f"stream{i}"] = R.fifo_cost(depth, bits, R.SRL_MAX_DEPTH)
+        # Mem2Stream / Stream2Mem: a 64-bit word through a loop each, over the one m_axi bundle
+        out["Mem2Stream"] = R.loop_control(self.in_words, (), 2) + R.Cost(ff=64)
+        out["Stream2Mem"] = R.loop_control(self.out_words, (), 2) + R.Cost(ff=64)
+        out["m_axi adapter"] = R.Cost(lut=R.MAXI_LUT, ff=R.MAXI_FF, bram18=R.MAXI_BRAM18)
+        # BlackBoxJam's s_axilite: ap_ctrl_hs's bits, in and out (32-bit offsets on the Zynq-7000),
+        # doInit, targetLayer, targetMem, targetInd, targetThresh, val (64), numReps
+        out["top"] = R.top_cost([], [R.CTRL_REGISTER_BITS, 32, 32, 1, 32, 32, 32, 32, 64, 32], processes)
+        return out
+
+    def model(self, calibrated: bool = True) -> R.Cost:
+        total = sum(self.parts().values(), R.Cost())
         return total.calibrated() if calibrated else total
 
 
@@ -69,13 +98,24 @@ DESIGNS = (
          ("conv", 14, 14, 64, 128, 16, 32, 1, True), ("conv", 12, 12, 128, 128, 16, 32, 1, True),
          ("conv", 5, 5, 128, 256, 4, 32, 1, True), ("conv", 3, 3, 256, 256, 1, 32, 1, True),
          ("fc", 256, 512, 1, 4, True), ("fc", 512, 512, 1, 8, True), ("fc", 512, 64, 4, 1, False)),
-        ((14, 64), (5, 128)),
+        ((28, 28, 14, 64), (10, 10, 5, 128)),
+        # inter0 .. inter10 and memOutStrm, STREAM depths of top.cpp (2 where none is given)
+        ((64, 2), (192, 2), (24, 128), (64, 128), (64, 2), (64, 128), (128, 128), (128, 2), (128, 81),
+         (256, 1), (256, 1), (64, 128), (64, 3), (64, 2)),
+        # 64 -> 192 -> 24 bits at the input (3,072 bytes a frame); the last layer's 16 x 4-bit output
+        # words widened to 64 bits (WidthAdjustedOutputStream)
+        ((64, 192, 384), (192, 24, 128), (64, 64, 16)),
+        384, 16,
         26_072, 41_312, 124),
     Published(
         "BNN-PYNQ LFC W1A1", "xc7z020 (Pynq-Z1/Z2), 100 MHz", _BNN_PYNQ.format(net="lfcW1A1"),
         (("fc", 832, 1024, 32, 64, True), ("fc", 1024, 1024, 64, 32, True),
          ("fc", 1024, 1024, 32, 64, True), ("fc", 1024, 64, 16, 8, False)),
         (),
+        # memInStrm (1024 deep), inter0 .. inter2 (512 / PE deep), memOutStrm (1024)
+        ((64, 1024), (32, 16), (64, 8), (32, 16), (64, 1024)),
+        (),
+        13, 1,
         28_360, 33_470, 110),
 )
 

@@ -42,7 +42,7 @@ def mvau_shape(m) -> R.MvauShape:
     """The resource model's view of a plan.MatrixLayer."""
     return R.MvauShape(m.matrix_w, m.matrix_h, m.fold.pe, m.fold.simd, m.lane_bits, m.acc_bits,
                        not m.integer_output, m.out_bits if m.integer_output else 1, m.limb_bits,
-                       m.rom_impl if m.storage != "ddr" else None, storage=m.storage)
+                       m.rom_impl if m.storage != "ddr" else None, storage=m.storage, vectors=m.num_vectors)
 
 
 def _memory_note(impl: str, width: int, depth: int, ports: int) -> str:
@@ -53,7 +53,12 @@ def _memory_note(impl: str, width: int, depth: int, ports: int) -> str:
 
 class StageKind:
     kind = ""
-    latency = 0
+
+    @property
+    def latency(self) -> int:
+        """The loop's pipeline depth (resources.PIPELINE_DEPTH: the cycle model's assumption, and
+        the depth the resource model counts pipeline registers at)."""
+        return R.PIPELINE_DEPTH[self.kind]
 
     @property
     def template(self) -> str:
@@ -92,7 +97,7 @@ class StageKind:
 class ReadPixels(StageKind):
     """axis_to_pixels: one 24-bit pixel word out every iteration, an AXI beat of beat_pixels in
     every beat_pixels-th (`layer` is the plan's PixelInput)."""
-    kind, latency = "read_pixels", 2
+    kind = "read_pixels"
 
     def trips(self, p) -> int:
         h, w, _ = p.layer.in_shape
@@ -102,10 +107,11 @@ class ReadPixels(StageKind):
         return S.read_pixels(self.trips(p), p.beat_pixels)
 
     def cost(self, p):
-        # the beat register and a beat_pixels:1 mux of 24 bits
+        # the beat register and a beat_pixels:1 mux of 24 bits; the loop: H x W iterations, j the
+        # pixel of the beat (index_bits(beat_pixels))
         bits = AXI_BITS * p.beat_pixels
         return {"buffer": R.Cost(lut=R.mux_luts(p.beat_pixels, 24) + 24, ff=bits + 24),
-                "control": R.Cost(lut=R.STAGE_LUT, ff=R.STAGE_FF)}
+                "control": R.loop_control(self.trips(p), (R.index_bits(p.beat_pixels),), self.latency)}
 
     def view(self, p):
         return {"in_type": "pixel_beat_t"}
@@ -117,7 +123,7 @@ class ReadPixels(StageKind):
 
 class Window(StageKind):
     """sliding_window_3x3: (Rows+1) x (Cols+1) positions; an emitting one takes 9*C/SIMD iterations."""
-    kind, latency = "window", 3
+    kind = "window"
 
     def trips(self, m) -> int:
         rows, cols, _ = m.layer.in_shape
@@ -133,8 +139,8 @@ class Window(StageKind):
         return width, cols, R.memory_impl(width, cols, ports=2)
 
     def cost(self, m):
-        _, cols, cin = m.layer.in_shape
-        return R.window_cost(cols, cin, m.lane_bits, m.fold.simd, self._line(m)[2])
+        rows, cols, cin = m.layer.in_shape
+        return R.window_cost(rows, cols, cin, m.lane_bits, m.fold.simd, self._line(m)[2])
 
     def view(self, m):
         width, depth, impl = self._line(m)
@@ -156,7 +162,7 @@ class Mvau(StageKind):
     With weights streamed from DDR (storage 'ddr') an iteration also waits for its weight word:
     the loop takes as long as the HP port needs for the frame's words when that is longer
     (the board's DDR estimate, boards.py); `stretch` is that ratio, which the cycle model applies."""
-    kind, latency = "mvau", 6
+    kind = "mvau"
 
     def trips(self, m) -> int:
         return max(m.num_vectors * m.nf * m.sf, m.ddr_cycles())
@@ -227,7 +233,7 @@ class Mvau(StageKind):
 
 class Pool(StageKind):
     """maxpool_3x3s2: one input pixel per iteration."""
-    kind, latency = "pool", 3
+    kind = "pool"
 
     def trips(self, p) -> int:
         h, w, _ = p.layer.in_shape
@@ -242,8 +248,8 @@ class Pool(StageKind):
         return c, wo, R.memory_impl(c, wo, ports=2)
 
     def cost(self, p):
-        c, wo, impl = self._row(p)
-        return R.pool_cost(wo, c, impl)
+        rows, cols, c = p.layer.in_shape
+        return R.pool_cost(rows, cols, c, self._row(p)[2])
 
     def view(self, p):
         width, depth, impl = self._row(p)
@@ -267,7 +273,7 @@ class Pool(StageKind):
 
 class Resize(StageKind):
     """resize_words: one operation an iteration, InWords reads and SF writes."""
-    kind, latency = "resize", 2
+    kind = "resize"
 
     def trips(self, m) -> int:
         return m.in_words + m.sf
@@ -276,7 +282,7 @@ class Resize(StageKind):
         return S.resize(m.in_words, m.in_word_bits, m.fold.simd * m.lane_bits)
 
     def cost(self, m):
-        return R.adapter_cost(m.in_word_bits, m.fold.simd * m.lane_bits)
+        return R.adapter_cost(m.in_word_bits, m.fold.simd * m.lane_bits, self.trips(m))
 
     def config(self, m):
         return [("InWordBits", m.in_word_bits, "incoming stream word (resize_words)"),
@@ -289,7 +295,7 @@ class Resize(StageKind):
 
 class WriteFeatures(StageKind):
     """integers_to_axis: reads the feature word once, writes a beat every iteration."""
-    kind, latency = "write_features", 2
+    kind = "write_features"
 
     def trips(self, m) -> int:
         return m.matrix_h
@@ -302,7 +308,7 @@ class WriteFeatures(StageKind):
         # per bit, and the sign extension into the beat
         bits = m.matrix_h * m.out_bits
         return {"buffer": R.Cost(lut=bits + AXI_BITS, ff=bits + AXI_BITS),
-                "control": R.Cost(lut=R.STAGE_LUT, ff=R.STAGE_FF)}
+                "control": R.loop_control(self.trips(m), (), self.latency)}
 
     def stage(self, m):
         return {"name": "write_features", "in_bits": m.matrix_h * m.out_bits, "out_bits": 0,
@@ -361,7 +367,7 @@ class StageCost:
 class PlanCost:
     stages: list[StageCost]
     fifos: dict[str, R.Cost] = field(default_factory=dict)
-    top: R.Cost = field(default_factory=lambda: R.Cost(lut=R.TOP_LUT, ff=R.TOP_FF))
+    top: R.Cost = field(default_factory=R.Cost)
 
     def layer(self, name: str) -> R.Cost:
         """Every stage of one bundle layer (a conv's window and mvau; a dense layer's resize and mvau)."""
@@ -392,7 +398,15 @@ def plan_cost(plan) -> PlanCost:
     fifos = {}
     for name, s in zip(plan.stream_names(), plan.stages):
         fifos[name] = R.fifo_cost(plan.fifo_depths.get(name, plan.DEFAULT_DEPTH), s.out_bits, plan.SRL_MAX_DEPTH)
-    return PlanCost(stages, fifos)
+    return PlanCost(stages, fifos, top_cost(plan, len(stages)))
+
+
+def top_cost(plan, processes: int) -> R.Cost:
+    """pbdcae_encoder itself: s_axilite with ap_ctrl_chain's registers (and, with a parameter image,
+    the 64-bit `params` offset and the 32-bit `mode`), the register slices of pixels_in
+    (32 x beat_pixels bits) and features_out (32), and the DATAFLOW region's synchronisation."""
+    registers = [R.CTRL_REGISTER_BITS] + ([64, 32] if plan.param_layers else [])
+    return R.top_cost([AXI_BITS * plan.beat_pixels, AXI_BITS], registers, processes)
 
 
 def layer_cost(m) -> R.Cost:

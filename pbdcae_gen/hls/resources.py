@@ -1,10 +1,15 @@
 """Resource model: LUT, FF, BRAM and DSP *estimates* of a plan, stage by stage.
 
 Analytical, from the structure of the kernels in hw/hls_templates on a LUT6 fabric
-(7-series and UltraScale+ alike); every constant below says what it counts.  Two
-scale factors (CALIBRATION) are fitted to published FINN designs (hls/calibration.py,
-docs/architecture.md "Resource model"), which states how far off the model is on them.
-Every figure from here is an estimate until a csynth or implementation report replaces it.
+(7-series and UltraScale+ alike); every constant below says what it counts.  Besides the
+datapath it counts what Vitis HLS builds around it from the code (issue 26, second pass): the
+pipeline registers of each II=1 loop at the depth the cycle model assumes (PIPELINE_DEPTH), the
+registered read port of every LUTRAM, each process's loop counters, valid bits, FSM and stream
+handshakes (loop_control), and the top's s_axilite register file and AXI4-Stream register slices
+(top_cost).  Two scale factors (CALIBRATION) are fitted to published FINN designs rebuilt with
+the same functions (hls/calibration.py, docs/architecture.md "Resource model"), which states how
+far off the model is on them.  Every figure from here is an estimate until a csynth or
+implementation report replaces it.
 """
 from __future__ import annotations
 
@@ -30,16 +35,37 @@ URAM_WIDTH, URAM_DEPTH = 72, 4096  # one UltraScale+ URAM288: 4K x 72 (DS891; no
 SRL_MAX_DEPTH = 32                 # stream FIFOs deeper than this go to BRAM (one SRL32 a bit up to 32 words)
 MAXI_LUT, MAXI_FF, MAXI_BRAM18 = 1_200, 1_800, 2
 PARAM_BEAT_BITS = 64               # the parameter image's m_axi word (weight_storage.h: ParamWord)
-# --- control ----------------------------------------------------------------------------
-STAGE_LUT, STAGE_FF = 120, 150     # one dataflow process: loop counters, stream handshakes, FSM
-TOP_LUT, TOP_FF = 700, 1000        # the top: s_axilite control, ap_ctrl_chain, two AXI4-Stream ports
+# --- control (loop_control, top_cost) ---------------------------------------------------
 MUX_INPUTS_PER_LUT = 4             # a LUT6 is a 4:1 mux (F7/F8 muxes extend it for free)
+LUT_INPUTS = 6                     # a LUT6 compares 6 bits against a constant
+# The II=1 loop's pipeline depth per kind, issue to write commit: what the cycle model assumes
+# (kinds.StageKind.latency reads it here) and what the pipeline registers below are counted at.
+# An assumption until csynth reports the loops' depths.
+PIPELINE_DEPTH = {"read_pixels": 2, "window": 3, "mvau": 6, "pool": 3, "resize": 2, "write_features": 2}
+# mvau's stages at depth 6 (mvau.h): 0 input word and ROM address, 1 weight word out of memory,
+# XNOR and chunk counts, then the popcount tree, then the accumulate, then the activation and
+# the write.  So the tree has depth - MVAU_NON_TREE_STAGES stages of its own.
+MVAU_NON_TREE_STAGES = 4
+INDEX_BITS = 32                    # an `unsigned` loop index (mvau.h: sf, nf, tile) keeps its 32 bits
+BLOCK_FSM_FF, BLOCK_FSM_LUT = 4, 7 # a process's ap_CS_fsm (idle, loop, exit: one-hot) and ap_done_reg;
+                                   # next state, ap_ready, ap_idle and ap_done, one LUT each
+PORT_LUT = 2                       # a stream port: its empty_n/full_n into the stall condition, and its
+                                   # read/write enable out
+AXIS_STROBES = 4 + 4               # ap_axiu<32*B,0,0,0> besides TDATA: TKEEP and TSTRB, 4 bits each a 32-bit word,
+                                   # and one TLAST
+AXIS_REGSLICE_FF, AXIS_REGSLICE_LUT = 2, 4   # a register slice's state (two-entry buffer) and its valid/ready logic
+AXILITE_FSM_FF = 5 + 6 + 32        # s_axilite: write (idle, data, resp) and read (idle, data) FSMs one-hot,
+                                   # the write address register (6 bits: a 64-byte map) and the read data register
+CTRL_REGISTER_BITS = 6 + 1 + 2 + 2 # ap_start, ap_done, ap_idle, ap_ready, ap_continue, auto_restart; GIE; IER; ISR
+DATAFLOW_SYNC_FF, DATAFLOW_SYNC_LUT = 2, 2   # per process of the DATAFLOW region: ap_start/ap_done handshake
+                                             # registers and the join of its ready/done into the region's
 # --- calibration: published / model on the designs of hls/calibration.py (geometric mean).
-# Those are BNN-PYNQ's finn-hlslib kernels rebuilt with these cost functions, not our kernels:
-# the factor stands for what HLS adds around any such datapath (pipeline registers, glue) and
-# for the published totals' shells.  tests/test_resources.py checks it equals
-# calibration.fitted_scale().
-CALIBRATION = {"lut": 1.30, "ff": 1.93}
+# Those are BNN-PYNQ's finn-hlslib designs rebuilt with these cost functions (their layers at
+# their folding, their streams, width converters, m_axi and s_axilite), not our kernels: the
+# factor stands for what the structural count still leaves out (their kernels' own differences,
+# the AXI interconnect and reset of the published totals, HLS's register duplication).
+# tests/test_resources.py checks it equals calibration.fitted_scale().
+CALIBRATION = {"lut": 1.19, "ff": 1.57}
 
 
 @dataclass
@@ -105,9 +131,12 @@ def memory_impl(width: int, depth: int, ports: int = 1) -> str:
 
 
 def memory_cost(width: int, depth: int, impl: str | None = None, ports: int = 1) -> Cost:
+    """A memory by its implementation.  LUTRAM: its LUTs, and a register of its width on the read
+    port (Vitis HLS's rom_1p / ram_s2p cores at latency 1 register q0 in fabric flip-flops; a
+    block RAM or UltraRAM holds its read data in the primitive's own output latch, no FF)."""
     impl = impl or memory_impl(width, depth, ports)
     if impl == "lutram":
-        return Cost(lut=lutram_luts(width, depth, ports))
+        return Cost(lut=lutram_luts(width, depth, ports), ff=width if depth > 0 and width > 0 else 0)
     if impl == "uram":
         return Cost(uram=uram_blocks(width, depth))
     return Cost(bram18=bram18_blocks(width, depth))
@@ -130,26 +159,33 @@ def chunk_luts(bits: int) -> int:
     return value_bits(bits) if bits > 1 else 0
 
 
-def popcount_tree(lanes: int) -> dict[str, int]:
+def popcount_tree(lanes: int, cuts: tuple[int, ...] = ()) -> dict[str, int]:
     """lane_mac.h's popcount of `lanes` bits, counted from its structure: per 64-bit limb 11
     chunks (10 of 6 lanes, one of 4) and the fixed in-limb tree ((c0+c1)+(c2+c3)) +
     ((c4+c5)+(c6+c7)) + ((c8+c9)+c10); then the limb counts pairwise, level by level.  An adder
     with an operand that is constant zero (a chunk past the lanes) is no adder.
-    Returns {'chunk_luts', 'adder_luts', 'adders', 'levels'} (adder levels on the longest path)."""
-    tally = {"chunk_luts": 0, "adder_luts": 0, "adders": 0}
+    Returns {'chunk_luts', 'adder_luts', 'adders', 'levels'} (adder levels on the longest path),
+    'chunk_bits' (the chunk counts' bits), and with `cuts` (adder levels after which the pipeline
+    registers the tree) 'cut_bits': the bits of every value crossing a cut (an edge from a node
+    at level <= L into an adder above L; a value that waits for a deeper operand is registered too)."""
+    tally = {"chunk_luts": 0, "adder_luts": 0, "adders": 0, "chunk_bits": 0, "cut_bits": 0}
 
     def add(a, b):                       # nodes are (largest value, adder levels below)
         if not (a[0] and b[0]):
             return a if a[0] else b
         tally["adder_luts"] += adder_luts(a[0], b[0])
         tally["adders"] += 1
-        return (a[0] + b[0], max(a[1], b[1]) + 1)
+        level = max(a[1], b[1]) + 1
+        for child in (a, b):
+            tally["cut_bits"] += value_bits(child[0]) * sum(1 for cut in cuts if child[1] <= cut < level)
+        return (a[0] + b[0], level)
 
     limbs = []
     for first in range(0, lanes, LIMB_LANES):
         n = min(LIMB_LANES, lanes - first)
         bits = [max(0, min(6 if j < 10 else 4, n - 6 * j)) for j in range(11)]
         tally["chunk_luts"] += sum(chunk_luts(b) for b in bits)
+        tally["chunk_bits"] += sum(value_bits(b) for b in bits if b)
         c = [(b, 0) for b in bits]
         q0 = add(add(c[0], c[1]), add(c[2], c[3]))
         q1 = add(add(c[4], c[5]), add(c[6], c[7]))
@@ -162,6 +198,14 @@ def popcount_tree(lanes: int) -> dict[str, int]:
                 limbs[l] = add(limbs[l], limbs[l + stride])
         stride *= 2
     return {**tally, "levels": limbs[0][1] if limbs else 0}
+
+
+def tree_cuts(levels: int, stages: int) -> tuple[int, ...]:
+    """Adder levels after which a tree of `levels` levels spread over `stages` pipeline stages is
+    registered: evenly, stages - 1 cuts (none when it fits one stage or has no adders)."""
+    if stages <= 1 or levels <= 1:
+        return ()
+    return tuple(sorted({max(1, min(levels - 1, round(k * levels / stages))) for k in range(1, stages)}))
 
 
 def pixel_tree_luts(lanes: int) -> int:
@@ -181,6 +225,59 @@ def pixel_tree_luts(lanes: int) -> int:
             nxt.append(widths[-1])
         widths = nxt
     return luts
+
+
+def eq_luts(bits: int) -> int:
+    """A test of `bits` bits against a constant (a loop bound, a wrap): a LUT6 per 6 bits, and one
+    more LUT to join the groups when there are several."""
+    if bits <= 0:
+        return 0
+    groups = math.ceil(bits / LUT_INPUTS)
+    return groups + (math.ceil((groups - 1) / (LUT_INPUTS - 1)) if groups > 1 else 0)
+
+
+def counter_cost(bits: int) -> Cost:
+    """An index register with its increment (one LUT a bit on the carry chain) and its wrap or
+    exit test."""
+    return Cost(lut=bits + eq_luts(bits), ff=bits) if bits > 0 else Cost()
+
+
+def loop_control(trips: int, counters: tuple[int, ...] = (), depth: int = 1, ports: int = 2) -> Cost:
+    """The control Vitis HLS builds for one dataflow process whose body is one II=1 loop: the
+    loop's own iteration counter (value_bits(trips) wide: it holds the bound at the exit test); each index
+    the body keeps (`counters`: their declared widths, an `unsigned` 32); the pipeline's valid
+    bits ap_enable_reg_pp0_iter1..depth-1 (one FF and one enable LUT each); the block FSM
+    (BLOCK_FSM_*); each stream port's handshake into the stall condition (PORT_LUT)."""
+    c = counter_cost(value_bits(trips))
+    for bits in counters:
+        c = c + counter_cost(bits)
+    return c + Cost(lut=BLOCK_FSM_LUT + (depth - 1) + PORT_LUT * ports, ff=BLOCK_FSM_FF + (depth - 1))
+
+
+def axis_regslice(data_bits: int) -> Cost:
+    """The register slice Vitis HLS puts on a top-level AXI4-Stream port (register_mode both, its
+    default): two entries of the payload (TDATA and the sidebands) and their state; one LUT a
+    payload bit selects the entry, a few more the valid/ready logic."""
+    payload = data_bits + AXIS_STROBES * data_bits // 32 + 1
+    return Cost(lut=payload + AXIS_REGSLICE_LUT, ff=2 * payload + AXIS_REGSLICE_FF)
+
+
+def axilite_cost(registers: list[int]) -> Cost:
+    """An s_axilite slave (Vitis HLS's control adapter) with these register widths (bits actually
+    stored): its FSMs, address and read-data registers; the stored bits; the read mux (the 32-bit
+    rdata picks one of the registers' words, 4:1 a LUT) and a write decode per 32-bit word."""
+    words = sum(math.ceil(b / 32) for b in registers)
+    return Cost(lut=mux_luts(words, 32) + words * eq_luts(6), ff=AXILITE_FSM_FF + sum(registers))
+
+
+def top_cost(axis_bits: list[int], registers: list[int], processes: int) -> Cost:
+    """The top function's own hardware: the s_axilite control with its registers (ap_ctrl_chain's
+    and the arguments'), a register slice per AXI4-Stream port, and the DATAFLOW region's
+    start/done synchronisation of each process."""
+    c = axilite_cost(registers) + Cost(lut=DATAFLOW_SYNC_LUT * processes, ff=DATAFLOW_SYNC_FF * processes)
+    for bits in axis_bits:
+        c = c + axis_regslice(bits)
+    return c
 
 
 def mux_luts(inputs: int, bits: int) -> float:
@@ -207,6 +304,7 @@ class MvauShape:
     threshold_impl: str = "lutram"
     storage: str = "rom"               # rom | ram (loaded block/LUT RAM) | uram (loaded UltraRAM) | ddr (streamed)
                                        # (thresholds: constants beside a ROM, else loaded RAM)
+    vectors: int = 1                   # input vectors per frame (the loop's trip count: vectors x NF x SF)
 
     @property
     def sf(self) -> int:
@@ -219,6 +317,10 @@ class MvauShape:
     @property
     def limbs(self) -> int:
         return math.ceil(self.simd / self.limb_bits)
+
+    @property
+    def mvau_trips(self) -> int:
+        return self.vectors * self.nf * self.sf
 
     def rom_depth(self) -> int:
         return self.nf * self.sf
@@ -249,19 +351,24 @@ def params_reader_cost(word_bits: list[int]) -> dict[str, Cost]:
     for i, bits in enumerate(word_bits):
         beats = math.ceil(bits / PARAM_BEAT_BITS) * PARAM_BEAT_BITS
         parts[f"word {i}"] = Cost(lut=beats + 40, ff=beats + 40)
-    parts["control"] = Cost(lut=STAGE_LUT, ff=STAGE_FF)
+    # one loop per layer (read_weight_words), each with its word counter and beat index, in one
+    # process: the counters of the longest, plus the FSM; ports: the m_axi read and a stream per layer
+    parts["control"] = loop_control(max(1, 1 << 20), (), 2, 1 + len(word_bits)) + Cost(
+        lut=BLOCK_FSM_LUT * (len(word_bits) - 1), ff=BLOCK_FSM_FF * (len(word_bits) - 1))
     return parts
 
 
 def lanes_cost(m: MvauShape) -> Cost:
-    """The PE dot products of one cycle.  Binary: XNOR (two lanes a LUT), then the popcount tree;
-    registers where the II=1 schedule cuts it (assumed: after the chunk counts, 3 bits each, and
-    after each limb's count, 7 bits).  Pixels: the +-pixel adder tree, one register cut halfway."""
+    """The PE dot products of one cycle.  Binary: XNOR (two lanes a LUT), then the popcount tree.
+    Registers where the II=1 pipeline of PIPELINE_DEPTH['mvau'] stages cuts it (stage 1 ends with
+    the chunk counts; the tree's adder levels are spread evenly over the depth -
+    MVAU_NON_TREE_STAGES stages left to it, tree_cuts; its sum, value_bits(SIMD), is registered
+    into the accumulate stage).  Pixels: the +-pixel adder tree, one register cut halfway."""
     if m.lane_bits == 1:
-        t = popcount_tree(m.simd)
+        stages = PIPELINE_DEPTH["mvau"] - MVAU_NON_TREE_STAGES
+        t = popcount_tree(m.simd, tree_cuts(popcount_tree(m.simd)["levels"], stages))
         xnor = math.ceil(m.simd / XNOR_LANES_PER_LUT)
-        chunks = -(-m.simd // CHUNK_LANES)
-        ff = 3 * chunks + 7 * -(-m.simd // LIMB_LANES)
+        ff = t["chunk_bits"] + t["cut_bits"] + (value_bits(m.simd) if t["adders"] else 0)
         return Cost(lut=m.pe * (xnor + t["chunk_luts"] + t["adder_luts"]), ff=m.pe * ff)
     return Cost(lut=m.pe * pixel_tree_luts(m.simd), ff=m.pe * (PIXEL_BITS + 2) * math.ceil(m.simd / 2))
 
@@ -278,9 +385,9 @@ def mvau_cost(m: MvauShape) -> dict[str, Cost]:
             memory_cost(m.acc_bits, m.nf, m.threshold_impl).scaled(m.pe)
         if m.storage != "rom":
             # LoadedThresholdActivation: the same NF-deep memories as RAMs (a LUTRAM's write port
-            # comes with its LUTs), plus the load loop: its counters, handshake, the PE write
-            # enables and the AccBits data fanned out to every PE RAM (estimate)
-            parts["threshold load"] = Cost(lut=STAGE_LUT // 2 + m.pe + m.acc_bits, ff=STAGE_FF // 2)
+            # comes with its LUTs), plus the load loop (one AccBits word per channel: its counter,
+            # FSM and stream port), the PE write enables and the AccBits data fanned out to every PE RAM
+            parts["threshold load"] = loop_control(m.matrix_h, (), 2, 1) + Cost(lut=m.pe + m.acc_bits)
     else:
         # PassThroughActivation: a = 2 acc - MatrixW, one subtract per PE
         parts["thresholds"] = Cost(lut=m.pe * m.out_bits)
@@ -293,35 +400,59 @@ def mvau_cost(m: MvauShape) -> dict[str, Cost]:
     out_bits = m.matrix_h * m.out_bits
     parts["output word"] = Cost(lut=out_bits if m.nf > 1 else 0, ff=out_bits)
     parts["weight ROM"] = weight_rom_cost(m)
-    parts["control"] = Cost(lut=STAGE_LUT, ff=STAGE_FF)
+    # pipeline registers besides the lanes': the input word x waits one stage for its weight word
+    # (the memory's read latency), and what the last stages use of the iteration travels with it
+    # through every stage: nf (the threshold address), sf == 0 (accumulate or restart), sf == SF-1
+    # (activate) and nf == NF-1 (write)
+    depth = PIPELINE_DEPTH["mvau"]
+    carried = (value_bits(m.nf - 1) if m.nf > 1 else 0) + 3
+    parts["pipeline"] = Cost(ff=in_bits + carried * (depth - 1))
+    # the loop: i, and sf, nf, tile where they count (a constant-zero index is folded away);
+    # ports in, out and (non-ROM weights) the weight stream
+    idx = tuple(INDEX_BITS for n in (m.sf, m.nf, m.sf * m.nf) if n > 1)
+    parts["control"] = loop_control(m.mvau_trips, idx, depth, 2 + (m.storage != "rom"))
     return parts
 
 
-def window_cost(cols: int, channels: int, lane_bits: int, simd: int, impl: str | None = None) -> dict[str, Cost]:
+def index_bits(n: int) -> int:
+    """Bits of an index over n values (pbdcae_types.h: index_bits); 0 for n = 1, a constant HLS folds away."""
+    return 0 if n <= 1 else max(1, (n - 1).bit_length())
+
+
+def window_cost(rows: int, cols: int, channels: int, lane_bits: int, simd: int,
+                impl: str | None = None) -> dict[str, Cost]:
     """sliding_window_3x3: two line-buffer rows (Cols pixel words each, read and written every
     cycle), the 3x3 register window, the padding masks of the new column (top, mid, bot), and
     the mux that picks the emitted word: a 9:1 tap mux then a WordsPerTap:1 word mux when a
-    tap spans words, else one WordsPerPixel:1 mux per tap slot of the word."""
+    tap spans words, else one WordsPerPixel:1 mux per tap slot of the word.  Its loop:
+    Rows x Cols x WordsPerPixel + Rows + Cols + 1 iterations, indices r, c (value_bits(Rows+1),
+    value_bits(Cols+1)), k, ky and kx (2 bits each) and part, as sliding_window.h declares them."""
     pixel = channels * lane_bits
     word = simd * lane_bits
+    words_per_tap = channels // simd if simd <= channels else 1
+    words_per_pixel = 9 * channels // simd
     if simd <= channels:
-        words_per_tap = channels // simd
         pick = mux_luts(9, pixel) + mux_luts(words_per_tap, word)
     else:
-        words_per_pixel = 9 * channels // simd
         pick = mux_luts(words_per_pixel, word)
+    counters = (value_bits(rows + 1), value_bits(cols + 1), index_bits(words_per_pixel), 2, 2,
+                index_bits(words_per_tap))
+    trips = rows * cols * words_per_pixel + rows + cols + 1
     return {"line buffer": memory_cost(pixel, cols, impl, ports=2).scaled(2),
             "window": Cost(lut=pick + 3 * pixel, ff=9 * pixel + word),
-            "control": Cost(lut=STAGE_LUT, ff=STAGE_FF)}
+            "control": loop_control(trips, counters, PIPELINE_DEPTH["window"])}
 
 
-def pool_cost(out_cols: int, channels: int, impl: str | None = None) -> dict[str, Cost]:
-    """maxpool_3x3s2 on bits: per channel one LUT each for the output OR (row run | col run | v),
-    the row run's next value and the column run's next value; registers for the column run, the
-    input and the output word; the row run a dual-port memory of OutCols words."""
+def pool_cost(rows: int, cols: int, channels: int, impl: str | None = None,
+              out_cols: int | None = None) -> dict[str, Cost]:
+    """maxpool_3x3s2 on bits of a Rows x Cols map: per channel one LUT each for the output OR
+    (row run | col run | v), the row run's next value and the column run's next value; registers
+    for the column run, the input and the output word; the row run a dual-port memory of OutCols
+    words.  Its loop: Rows x Cols iterations, indices r and c (value_bits(Rows), value_bits(Cols))."""
+    out_cols = out_cols or (cols - 3) // 2 + 1
     return {"row runs": memory_cost(channels, out_cols, impl, ports=2),
             "or": Cost(lut=3 * channels, ff=3 * channels),
-            "control": Cost(lut=STAGE_LUT, ff=STAGE_FF)}
+            "control": loop_control(rows * cols, (value_bits(rows), value_bits(cols)), PIPELINE_DEPTH["pool"])}
 
 
 def resize_positions(in_bits: int, out_bits: int) -> int:
@@ -329,15 +460,17 @@ def resize_positions(in_bits: int, out_bits: int) -> int:
     return out_bits // math.gcd(in_bits, out_bits)
 
 
-def adapter_cost(in_bits: int, out_bits: int) -> dict[str, Cost]:
+def adapter_cost(in_bits: int, out_bits: int, trips: int) -> dict[str, Cost]:
     """resize_words (and the AXI adapters, as the 1:1 case): an InBits + OutBits register; each bit
     is kept, shifted down by OutBits on a write, or loaded from the incoming word (a 2:1 choice,
     one LUT) through a shifter over the word's landing slots, log4(slots) LUT levels (none when
-    OutBits divides InBits)."""
+    OutBits divides InBits).  Its loop: `trips` iterations (InWords + OutWords), the fill level
+    (value_bits(InSlots + OutSlots)) its index."""
     slots = resize_positions(in_bits, out_bits)
     levels = math.ceil(math.log(slots, MUX_INPUTS_PER_LUT)) if slots > 1 else 0
+    g = math.gcd(in_bits, out_bits)
     return {"buffer": Cost(lut=(in_bits + out_bits) * (1 + levels), ff=in_bits + out_bits),
-            "control": Cost(lut=STAGE_LUT, ff=STAGE_FF)}
+            "control": loop_control(trips, (value_bits((in_bits + out_bits) // g),), PIPELINE_DEPTH["resize"])}
 
 
 def fifo_cost(depth: int, bits: int, srl_max_depth: int) -> Cost:
