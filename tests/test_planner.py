@@ -157,8 +157,9 @@ def test_a_budget_too_small_names_the_layer_and_resource():
     with pytest.raises(PbdcaeError, match=r"cheapest folding that meets it needs \d+% of the board's BRAM36 "
                                           r"\(estimate\), over the 6% budget; layer fc1 takes the most"):
         plan_for_target(bundle_of("paper"), board("zcu102"), 5000, 200.0, budget=0.06)
-    with pytest.raises(PbdcaeError, match=r"needs \d+% of the board's LUT .*over the 12% budget; layer \w+ takes"):
-        plan_for_target(bundle_of("tiny"), board("pynq-z2"), 370000, 200.0, budget=0.12)
+    # (9.4 % of the LUT by the second pass of the resource model, issue 26; 12 % was refused before it)
+    with pytest.raises(PbdcaeError, match=r"needs \d+% of the board's LUT .*over the 8% budget; layer \w+ takes"):
+        plan_for_target(bundle_of("tiny"), board("pynq-z2"), 370000, 200.0, budget=0.08)
     with pytest.raises(PbdcaeError, match=r"even the slowest balanced folding needs \d+% of its LUT"):
         plan_max(bundle_of("tiny"), board("pynq-z2"), 200.0, budget=0.05)
 
