@@ -109,6 +109,15 @@ def test_loop_control_top_and_stream_slices_are_their_counts():
     assert R.axilite_cost([R.CTRL_REGISTER_BITS]) == R.Cost(lut=1, ff=54)
     # the top of a 2-pixel-beat plan of 17 processes: those, plus 2 LUT and 2 FF of sync a process
     assert R.top_cost([64, 32], [11], 17) == R.Cost(lut=1 + 85 + 45 + 34, ff=54 + 164 + 84 + 34)
+    # read_params for fc1 streamed at SIMD 784 (16,384 words of 13 beats) and its thresholds (1,024
+    # words of one beat): the m_axi adapter (assumed figures), then per loop the beat register
+    # (832 and 64 bits, one LUT a bit) and its control: fc1's loop over 212,992 beats (18 bits:
+    # 18 + 4 LUT), the unsigned beat index (32 + 7), 1 valid bit, FSM 7 / 4, two ports; the
+    # thresholds' loop over 1,024 (11 bits: 11 + 3), no beat index
+    r = R.params_reader_cost([(784, 16384), (14, 1024)])
+    assert r["m_axi adapter"] == R.Cost(lut=R.MAXI_LUT, ff=R.MAXI_FF, bram18=R.MAXI_BRAM18)
+    assert r["word 0"] == R.Cost(lut=832 + 22 + 39 + 1 + 7 + 4, ff=832 + 18 + 32 + 1 + 4)
+    assert r["word 1"] == R.Cost(lut=64 + 14 + 1 + 7 + 4, ff=64 + 11 + 1 + 4)
     # a LUTRAM registers its read port; a block RAM does not
     assert R.memory_cost(24, 100, "lutram") == R.Cost(lut=24 * 2, ff=24)
     assert R.memory_cost(24, 100, "bram").ff == 0

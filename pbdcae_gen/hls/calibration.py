@@ -12,8 +12,11 @@ converters (resize_words' count), the loops' control and pipeline registers, and
 interfaces: its s_axilite register file (the arguments of BlackBoxJam) and its one m_axi bundle
 (hostmem, read and written: the m_axi adapter of resources.py) with the Mem2Stream and
 Stream2Mem loops.  The published totals also hold the block design's AXI interconnect and
-reset, which no code here describes; CALIBRATION in resources.py is the geometric mean of
-published / model over these designs, so it absorbs those.  docs/architecture.md prints the table."""
+reset (axi_mem_intercon, the GP0 interconnect, rst_ps7), and BNN-PYNQ builds with
+Flow_PerfOptimized_high (equivalent registers kept), synthesis retiming and AggressiveExplore
+phys_opt (register replication), which no code here describes; CALIBRATION in resources.py is the
+geometric mean of published / model over these designs, so it absorbs those.
+docs/architecture.md prints the table."""
 from __future__ import annotations
 
 import math

@@ -392,8 +392,8 @@ def plan_cost(plan) -> PlanCost:
     stages = [StageCost(s.name, s.layer, s.kind, kind(s.kind).cost(plan.layer_of(s))) for s in plan.stages]
     if plan.param_layers:
         stages.append(StageCost("read_params", "read_params", "read_params",
-                                R.params_reader_cost([m.weight_word_bits for m in plan.param_layers]
-                                                     + [m.threshold_word_bits for m in plan.param_layers
+                                R.params_reader_cost([(m.weight_word_bits, m.weight_words) for m in plan.param_layers]
+                                                     + [(m.threshold_word_bits, m.matrix_h) for m in plan.param_layers
                                                         if m.thresholds_loaded])))
     fifos = {}
     for name, s in zip(plan.stream_names(), plan.stages):

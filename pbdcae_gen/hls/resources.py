@@ -343,18 +343,17 @@ def weight_rom_cost(m: MvauShape) -> Cost:
     return memory_cost(m.limb_bits, m.rom_depth(), m.rom_impl).scaled(m.pe * m.limbs)
 
 
-def params_reader_cost(word_bits: list[int]) -> dict[str, Cost]:
-    """read_params (weight_storage.h read_weight_words, one loop per layer it feeds): the m_axi
-    adapter, and per layer a word assembled from 64-bit beats (a register of the beats and a
-    shift, one LUT a bit) with its loop counters."""
+def params_reader_cost(loops: list[tuple[int, int]]) -> dict[str, Cost]:
+    """read_params (weight_storage.h read_weight_words, one loop per layer and word kind it feeds,
+    `loops` as (word bits, words)): the m_axi adapter, and per loop the word assembled from 64-bit
+    beats (a register of the beats shifted down one beat each, one LUT a bit) and its control: the
+    loop over words x beats, the `unsigned` beat index where a word takes several beats, two
+    stages, the m_axi read and the layer's stream (each loop its states of the process FSM)."""
     parts = {"m_axi adapter": Cost(lut=MAXI_LUT, ff=MAXI_FF, bram18=MAXI_BRAM18)}
-    for i, bits in enumerate(word_bits):
-        beats = math.ceil(bits / PARAM_BEAT_BITS) * PARAM_BEAT_BITS
-        parts[f"word {i}"] = Cost(lut=beats + 40, ff=beats + 40)
-    # one loop per layer (read_weight_words), each with its word counter and beat index, in one
-    # process: the counters of the longest, plus the FSM; ports: the m_axi read and a stream per layer
-    parts["control"] = loop_control(max(1, 1 << 20), (), 2, 1 + len(word_bits)) + Cost(
-        lut=BLOCK_FSM_LUT * (len(word_bits) - 1), ff=BLOCK_FSM_FF * (len(word_bits) - 1))
+    for i, (bits, words) in enumerate(loops):
+        beats = math.ceil(bits / PARAM_BEAT_BITS)
+        reg = beats * PARAM_BEAT_BITS
+        parts[f"word {i}"] = Cost(lut=reg, ff=reg) + loop_control(words * beats, (INDEX_BITS,) if beats > 1 else (), 2, 2)
     return parts
 
 
