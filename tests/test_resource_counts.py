@@ -192,6 +192,7 @@ def test_every_kind_costs_the_stage_of_a_real_plan_from_its_parts():
         want = sum((c for c in parts.values()), R.Cost())
         assert math.isclose(sc.structural.lut, want.lut) and sc.structural.bram18 == want.bram18
         assert math.isclose(sc.total.lut, want.lut * R.CALIBRATION["lut"])
+        assert math.isclose(sc.total.ff, want.ff)                     # FF factor 1.0: no shell of ours
 
 
 # ------------------------------------------------------------------ trip counts and pipeline depths
@@ -298,9 +299,20 @@ def test_paper_plans_stay_in_their_stated_bands(paper_plans):
 
 
 # the random paper-preset model of conftest, zcu102 at 200 MHz (issue 26's closing figures; the
-# resource model of its second pass: pipeline registers, LUTRAM read registers, loop control, top)
-GOLDEN = {"default": {"lut": 25_565, "ff": 48_733, "bram36": 407},
-          "max": {"lut": 88_178, "ff": 106_688, "bram36": 402}}
+# resource model of its second pass: pipeline registers, LUTRAM read registers, loop control, top;
+# CALIBRATION 1.19 LUT, 1.0 FF).  How each follows:
+# max: the same folding as under FF factor 1.57 (conv1 32x27, conv2 16x288, conv3 8x576, conv4 4x1152,
+#   fc1 8x128, fc2 1x8; FF is 12-20 % of the board, never what bounds it), so LUT and BRAM36 are
+#   unchanged (88,178; 402) and FF is the same structural count without the factor: 106,688 / 1.57
+#   = 67,954 (the kinds' structural FF, 109 + 5,100 + 52,785 + 2,044 + 1,452 + 812 + 5,314 FIFOs
+#   + 338 top).
+# default: with FF weighed at 1.0 the near tie of conv3's folds (1.45 % of the board either way at the
+#   same trip count) tips back to 1x64 (conv1 1x9, conv2 2x32, conv3 1x64, conv4 2x32, fc1 16x8,
+#   fc2 1x8): structural LUT 55 + 3,075 + 10,242 + 2,646 + 1,363 + 822 + 3,162 + 127 = 21,492,
+#   x 1.19 = 25,575; FF the structural count, 76 + 3,098 + 20,319 + 2,044 + 1,339 + 812 + 3,162 + 258
+#   = 31,108 (was 48,733 at 1.57 with conv3 2x32); BRAM36 407 (conv3's ROM 3 BRAM36 either way).
+GOLDEN = {"default": {"lut": 25_575, "ff": 31_108, "bram36": 407},
+          "max": {"lut": 88_178, "ff": 67_954, "bram36": 402}}
 
 
 def _kind_ratios(plans) -> dict[tuple[str, str], dict[str, float]]:
@@ -332,9 +344,9 @@ def test_every_kinds_lut_estimate_is_within_25_percent_of_its_structural_count(p
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 26 goal not met for FF: the published designs' flip-flops are "
-                                       "1.57x the structural count of their rebuild (calibration.fitted_scale)")
 def test_every_kinds_ff_estimate_is_within_25_percent_of_its_structural_count(paper_plans):
+    """Issue 26's goal, FF: the FF factor is 1.0 (the published designs' excess is their shell,
+    calibration.SHELL_FF, a constant of theirs), so every kind's estimate is its structural count."""
     ratios = _kind_ratios(paper_plans[1])
     for key, r in ratios.items():
         assert abs(r["ff"] - 1) <= 0.25, (key, r["ff"])

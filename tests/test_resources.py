@@ -72,6 +72,22 @@ def test_calibration_factors_are_the_fit_to_the_published_designs():
     fit = calibration.fitted_scale()
     for k in ("lut", "ff"):
         assert math.isclose(R.CALIBRATION[k], fit[k], rel_tol=0.01), (k, R.CALIBRATION[k], fit[k])
+    assert R.CALIBRATION["ff"] == 1.0
+
+
+def test_the_ff_shell_is_one_constant_fitted_on_both_designs_and_fits_each():
+    """FF: published = structural + SHELL_FF (factor 1.0), one parameter on two designs.  The
+    shell is the mean of the two shortfalls, (41,312 - 28,049 + 33,470 - 20,071) / 2 = 13,331, and
+    each design's residual (+68 / 41,312, -68 / 33,470: 0.2 %) tests the form; the factor form
+    (1.567) leaves +6.4 % / -6.0 %."""
+    f = calibration.fits()
+    assert calibration.SHELL_FF == round(f["ff"]["shell"]) == 13_331
+    assert all(abs(r) < 0.005 for r in f["ff"]["shell_residuals"])
+    assert all(0.05 < abs(r) < 0.07 for r in f["ff"]["factor_residuals"])
+    # LUT: the two forms fit alike (about +-6 % each), so the data do not ask for a shell: the factor stays
+    assert all(0.05 < abs(r) < 0.07 for r in f["lut"]["factor_residuals"] + f["lut"]["shell_residuals"])
+    for d in calibration.DESIGNS:           # the shell is the published designs' term, not CALIBRATION's
+        assert math.isclose(d.model().ff, d.model(calibrated=False).ff + calibration.SHELL_FF)
 
 
 @pytest.mark.parametrize("row", calibration.calibration_rows(), ids=lambda r: r["design"])

@@ -14,8 +14,15 @@ interfaces: its s_axilite register file (the arguments of BlackBoxJam) and its o
 Stream2Mem loops.  The published totals also hold the block design's AXI interconnect and
 reset (axi_mem_intercon, the GP0 interconnect, rst_ps7), and BNN-PYNQ builds with
 Flow_PerfOptimized_high (equivalent registers kept), synthesis retiming and AggressiveExplore
-phys_opt (register replication), which no code here describes; CALIBRATION in resources.py is the
-geometric mean of published / model over these designs, so it absorbs those.
+phys_opt (register replication), which no code here describes.  fits() compares two one-parameter
+forms per resource on the two designs (a factor; factor 1.0 plus a constant shell) and reports each
+design's residual, which tests the form (one parameter, two points: not exact by construction):
+FF takes the shell form (SHELL_FF, BNN-PYNQ's block design and flow: both designs short by ~13.3 k FF
+at factor 1.0, residuals +0.2 % / -0.2 %, against +6.4 % / -6.0 % for a factor of 1.57); LUT keeps
+the factor (1.19: +6.3 % / -5.9 %; a shell of 4.5 k LUT leaves +6.1 % / -5.6 %: the two points do
+not tell the forms apart, the shortfalls 2.9 k and 6.0 k are no more a constant than the ratios 1.12
+and 1.27 are one, so the factor stays, the larger estimate for our kernels).  SHELL_FF is a term of the published designs
+only: resources.CALIBRATION carries the factors to our estimates, no shell.
 docs/architecture.md prints the table."""
 from __future__ import annotations
 
@@ -23,6 +30,12 @@ import math
 from dataclasses import dataclass
 
 from . import resources as R
+
+# What BNN-PYNQ's published totals hold besides their HLS kernel, as one constant fitted on the two
+# designs (fits()["ff"]["shell"]: the mean of published - structural FF, (13,263 + 13,399) / 2): its
+# block design's axi_mem_intercon (HP0, width and protocol converters), GP0 interconnect and rst_ps7,
+# and Flow_PerfOptimized_high / retiming / AggressiveExplore register replication.  Ours is not in it.
+SHELL_FF = 13_331
 
 # The model must land within these of every published figure (after calibration).
 TOLERANCE = {"lut": 0.25, "ff": 0.25, "bram36": 0.25}
@@ -84,8 +97,9 @@ class Published:
         return out
 
     def model(self, calibrated: bool = True) -> R.Cost:
+        """The rebuild's total; calibrated: x CALIBRATION plus the published design's own shell (SHELL_FF)."""
         total = sum(self.parts().values(), R.Cost())
-        return total.calibrated() if calibrated else total
+        return total.calibrated() + R.Cost(ff=SHELL_FF) if calibrated else total
 
 
 def _acc_bits(mw: int, lane_bits: int) -> int:
@@ -123,13 +137,25 @@ DESIGNS = (
 )
 
 
-def fitted_scale() -> dict[str, float]:
-    """Geometric mean of published / uncalibrated model, per resource (what CALIBRATION holds)."""
+def fits() -> dict[str, dict]:
+    """The two one-parameter forms per resource, fitted on DESIGNS, with each design's residual
+    (model / published - 1): "factor", published = f x structural (f the geometric mean of the
+    ratios); "shell", published = structural + s (s the mean of the differences)."""
     out = {}
     for key in ("lut", "ff"):
-        logs = [math.log(getattr(d, key) / getattr(d.model(calibrated=False), key)) for d in DESIGNS]
-        out[key] = math.exp(sum(logs) / len(logs))
+        pub = [getattr(d, key) for d in DESIGNS]
+        st = [getattr(d.model(calibrated=False), key) for d in DESIGNS]
+        f = math.exp(sum(math.log(p / m) for p, m in zip(pub, st)) / len(pub))
+        s = sum(p - m for p, m in zip(pub, st)) / len(pub)
+        out[key] = {"factor": f, "factor_residuals": [m * f / p - 1 for p, m in zip(pub, st)],
+                    "shell": s, "shell_residuals": [(m + s) / p - 1 for p, m in zip(pub, st)]}
     return out
+
+
+def fitted_scale() -> dict[str, float]:
+    """What CALIBRATION holds: LUT the factor form's f; FF 1.0 (its shell, SHELL_FF, stays with the
+    published designs)."""
+    return {"lut": fits()["lut"]["factor"], "ff": 1.0}
 
 
 def calibration_rows() -> list[dict]:

@@ -6,7 +6,8 @@ datapath it counts what Vitis HLS builds around it from the code (issue 26, seco
 pipeline registers of each II=1 loop at the depth the cycle model assumes (PIPELINE_DEPTH), the
 registered read port of every LUTRAM, each process's loop counters, valid bits, FSM and stream
 handshakes (loop_control), and the top's s_axilite register file and AXI4-Stream register slices
-(top_cost).  Two scale factors (CALIBRATION) are fitted to published FINN designs rebuilt with
+(top_cost).  CALIBRATION (a LUT factor; FF at 1.0, the published designs' block-design FF a
+constant of theirs) is fitted to published FINN designs rebuilt with
 the same functions (hls/calibration.py, docs/architecture.md "Resource model"), which states how
 far off the model is on them.  Every figure from here is an estimate until a csynth or
 implementation report replaces it.
@@ -59,13 +60,17 @@ AXILITE_FSM_FF = 5 + 6 + 32        # s_axilite: write (idle, data, resp) and rea
 CTRL_REGISTER_BITS = 6 + 1 + 2 + 2 # ap_start, ap_done, ap_idle, ap_ready, ap_continue, auto_restart; GIE; IER; ISR
 DATAFLOW_SYNC_FF, DATAFLOW_SYNC_LUT = 2, 2   # per process of the DATAFLOW region: ap_start/ap_done handshake
                                              # registers and the join of its ready/done into the region's
-# --- calibration: published / model on the designs of hls/calibration.py (geometric mean).
-# Those are BNN-PYNQ's finn-hlslib designs rebuilt with these cost functions (their layers at
-# their folding, their streams, width converters, m_axi and s_axilite), not our kernels: the
-# factor stands for what the structural count still leaves out (their kernels' own differences,
-# the AXI interconnect and reset of the published totals, HLS's register duplication).
-# tests/test_resources.py checks it equals calibration.fitted_scale().
-CALIBRATION = {"lut": 1.19, "ff": 1.57}
+# --- calibration (hls/calibration.py, docs/architecture.md "Resource model"), fitted on BNN-PYNQ's
+# finn-hlslib designs rebuilt with these cost functions (their layers at their folding, their
+# streams, width converters, m_axi and s_axilite), not our kernels.  LUT: a factor, the geometric
+# mean of published / structural (a shell term fits the two designs no better, +6.1 % / -5.6 %
+# against +6.3 % / -5.9 %).  FF: factor 1.0 and a constant the published totals have besides the
+# kernel (calibration.SHELL_FF: BNN-PYNQ's block design and implementation flow), which fits both
+# designs to 0.2 % where a factor (1.57) leaves +6.4 % / -6.0 %; that constant belongs to the
+# published designs only, so an estimate of ours is structural x CALIBRATION and holds no shell
+# of ours (AXI DMA, interconnect, reset of vivado/build_bd.tcl).
+# tests/test_resources.py checks both against calibration.fits().
+CALIBRATION = {"lut": 1.19, "ff": 1.0}
 
 
 @dataclass
