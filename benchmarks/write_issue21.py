@@ -60,6 +60,7 @@ VARIANTS = {
     "pb-feature-head-s0": "PB LSTM, oracle-first-event's recipe + --feature-head on enc_w1d (its motion head's 24 "
                           "outputs as the LSTM's features), seed 0, --backend cpu (pb-s0 without the projection)",
     "pb-feature-head-s1": "the same, seed 1",
+    "pb-feature-head-ensemble2": "train ensemble of pb-feature-head-s0 and -s1, --backend cpu",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {

@@ -373,7 +373,7 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     with DemoFile(str(out / "many.h5")) as d:
         assert any(bool(d.attrs(n)["recovery"]) for n in d.names())
     run = open_lstm_run(str(out / "runs" / "pb-lstm"))
-    assert run.encoder_path.endswith("pb-dense/model.pt")
+    assert run.encoder_path.endswith("pb-dense/model.pt") and "projection" in run.payload["encoder"]
     assert json.loads((out / "runs" / "pb-dense" / "run.json").read_text())["dense_only"] is True
     for k in range(3):                  # the ci scale's ensembles: 2 of 3 seeds kept by validation rollouts
         oracle_run = json.loads((out / "runs" / f"oracle-lstm-s{k}" / "run.json").read_text())
@@ -437,4 +437,4 @@ def test_the_shipped_policy_runs_out_of_the_box(tmp_path):
     frame = np.random.default_rng(0).integers(0, 256, bundle.input_shape, dtype=np.uint8)
     assert np.array_equal(CpuEncoder(bundle).integers(frame), run_encoder(bundle, frame)[bundle.layers[-1].name])
     info = json.loads((pack / "host" / "policy.json").read_text())
-    assert info["features"] == 64 and bundle.input_shape == (142, 142, 3)
+    assert info.get("encoder_features", info["features"]) == 64 and bundle.input_shape == (142, 142, 3)
