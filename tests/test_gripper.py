@@ -78,6 +78,9 @@ class _ScriptedLstm:
     def reset(self):
         self.t = 0
 
+    def project(self, f):          # golden/lstm.py LstmRuntime.project without a projection
+        return np.asarray(f, np.float32)
+
     def step(self, x):
         y = np.zeros(self.nf + NUM_JOINTS + 1, np.float32)
         y[self.nf + NUM_JOINTS] = self.grips[self.t]

@@ -86,7 +86,7 @@ def merge_runs(runs: list[str], output: str, force: bool = False) -> dict:
                                                                               torch.as_tensor(p0["weight"]))
                                                                   and torch.equal(torch.as_tensor(p["bias"]),
                                                                                   torch.as_tensor(p0["bias"])))):
-            raise PbdcaeError(f"{r}: its feature projection (train lstm --feature-head) differs from {runs[0]}'s")
+            raise PbdcaeError(f"{r}: its feature projection (`feature_head`) differs from {runs[0]}'s")
         if pay["dims"] != pay0["dims"]:
             raise PbdcaeError(f"{r}: dims {pay['dims']} differ from {runs[0]}'s {pay0['dims']}")
         if not _same_normalizer(norm, norm0):
