@@ -10,8 +10,11 @@ Reads host/lstm.npz of an exported project (docs/format.md, 'Policy files'):
     feature_scale, feature_shift  (E,)   the encoder's host affine (E = F unless projected)
     feature_proj_w (F, E), feature_proj_b (F,), optional: the LSTM's features are
                                   feature_proj_w f + feature_proj_b of the encoder's E features f
-                                  (train lstm --feature-head: the encoder's motion head)
-    policy_json                   a JSON string (sizes, names, input frame, encoder hash)
+                                  (train lstm --feature-head: the encoder's motion head; --plan-head:
+                                  a ridge fit to the recording's grasp and release poses)
+    policy_json                   a JSON string (sizes, names, input frame, encoder hash); its optional
+                                  "feature_hold" K >= 0: the LSTM sees the mean of the episode's first
+                                  K projected feature vectors, held from step K on (FeatureHold)
 
 All arithmetic is float32, as on the board.
 """
@@ -28,6 +31,36 @@ class LstmFileError(ValueError):
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     return (1.0 / (1.0 + np.exp(-x))).astype(np.float32)
+
+
+class FeatureHold:
+    """The episode's first k feature vectors averaged (a running mean while fewer have been seen)
+    and held from then on; k = 0 passes every vector through.  Why: the grasp and release are
+    aimed from what the first frames show, before the arm enters the view and moves the towel
+    (train lstm --feature-hold).  Float32 sums in step order, so training (hold_rows) and the
+    board's loop give the same vectors."""
+
+    def __init__(self, k: int):
+        self.k = int(k)
+        self.reset()
+
+    def reset(self) -> None:
+        self.n, self.acc = 0, None
+
+    def __call__(self, f: np.ndarray) -> np.ndarray:
+        f = np.asarray(f, np.float32)
+        if self.k == 0:
+            return f
+        if self.n < self.k:
+            self.acc = f.copy() if self.acc is None else (self.acc + f).astype(np.float32)
+            self.n += 1
+        return (self.acc / np.float32(self.n)).astype(np.float32)
+
+
+def hold_rows(rows: np.ndarray, k: int) -> np.ndarray:
+    """FeatureHold over an episode's (T, F) feature rows, as the runtime sees them step by step."""
+    hold = FeatureHold(k)
+    return np.stack([hold(r) for r in np.asarray(rows, np.float32)]) if len(rows) else np.asarray(rows, np.float32)
 
 
 class LstmRuntime:
@@ -60,6 +93,13 @@ class LstmRuntime:
         self.proj = (f32("feature_proj_w"), f32("feature_proj_b")) if proj else None
         # what the encoder gives: the projection's input width, else the LSTM's own feature count
         self.encoder_features = int(self.info.get("encoder_features", self.info["features"]))
+        k = self.info.get("feature_hold", 0)
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise LstmFileError(f"{where}: policy_json feature_hold {k!r}: expected an integer >= 0 (frames)")
+        if k and not proj:
+            raise LstmFileError(f"{where}: policy_json feature_hold {k} without a feature projection "
+                                f"(the hold acts on feature_proj_w's outputs)")
+        self.hold = FeatureHold(k)
         head = [k for k in ("out_mean", "out_std", "out_residual") if k in arrays]
         if head and len(head) != 3:
             missing = [k for k in ("out_mean", "out_std", "out_residual") if k not in arrays]
@@ -114,14 +154,16 @@ class LstmRuntime:
             raise LstmFileError(f"{self.where}: out_std must be positive and out_residual 0 or 1")
 
     def project(self, f: np.ndarray) -> np.ndarray:
-        """The encoder's features -> the LSTM's (the projection where the file has one)."""
+        """The encoder's features -> the LSTM's (the projection where the file has one, then its
+        feature_hold).  Once per step, in step order: with a hold it keeps the episode's state."""
         f = np.asarray(f, np.float32)
         if self.proj is None:
             return f
-        return (self.proj[0] @ f + self.proj[1]).astype(np.float32)
+        return self.hold((self.proj[0] @ f + self.proj[1]).astype(np.float32))
 
     def reset(self) -> None:
         """Zero state: call between episodes."""
+        self.hold.reset()
         self.h = [np.zeros(self.hidden, np.float32) for _ in range(self.layers)]
         self.c = [np.zeros(self.hidden, np.float32) for _ in range(self.layers)]
 

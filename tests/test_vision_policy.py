@@ -438,3 +438,108 @@ def test_the_shipped_policy_runs_out_of_the_box(tmp_path):
     assert np.array_equal(CpuEncoder(bundle).integers(frame), run_encoder(bundle, frame)[bundle.layers[-1].name])
     info = json.loads((pack / "host" / "policy.json").read_text())
     assert info.get("encoder_features", info["features"]) == 64 and bundle.input_shape == (142, 142, 3)
+
+
+def test_feature_hold_is_a_running_mean_then_held_and_the_file_field_is_checked():
+    """golden.lstm.FeatureHold: the mean of the first k vectors (running while fewer), held after;
+    k = 0 passes through; reset starts the next episode; a bad feature_hold is one line."""
+    from golden.lstm import FeatureHold, hold_rows
+    rows = np.random.default_rng(3).normal(size=(7, 4)).astype(np.float32)
+    held = hold_rows(rows, 3)
+    for t in range(7):
+        want = rows[:min(t, 2) + 1].mean(0)
+        assert np.allclose(held[t], want, atol=1e-6), t
+    assert np.array_equal(held[3], held[6]) and np.array_equal(hold_rows(rows, 0), rows)
+    h = FeatureHold(2)
+    a = [h(r) for r in rows[:4]]
+    h.reset()
+    assert np.array_equal(h(rows[4]), rows[4]) and np.array_equal(np.stack(a), hold_rows(rows[:4], 2))
+    net = MotionLSTM(4 + 13, 8, 2)
+    norm = Normalizer.fit([np.random.default_rng(0).normal(size=(5, 17)).astype(np.float32)], ())
+    enc = {"affine_scale": np.ones(6), "affine_shift": np.zeros(6), "height": 8, "width": 8, "hash": "h",
+           "variant": "pb", "projection": {"weight": np.ones((4, 6), np.float32), "bias": np.zeros(4, np.float32),
+                                           "hold": 2}}
+    arrays = policy_arrays(net, norm, enc, {"features": 4, "joints": 12, "gripper": 1, "hidden": 8, "layers": 2})
+    rt = LstmRuntime(arrays)
+    assert rt.hold.k == 2 and json.loads(str(arrays["policy_json"]))["feature_hold"] == 2
+    f = np.random.default_rng(1).normal(size=(3, 6)).astype(np.float32)
+    outs = [rt.project(x) for x in f]
+    assert np.allclose(outs[2], (f[:2] @ np.ones((6, 4))).mean(0), atol=1e-5)
+    rt.reset()
+    assert np.allclose(rt.project(f[2]), f[2].sum() * np.ones(4), atol=1e-5)
+    for bad in (-1, 1.5, True, "3"):
+        info = {**json.loads(str(arrays["policy_json"])), "feature_hold": bad}
+        with pytest.raises(LstmFileError, match="feature_hold"):
+            LstmRuntime({**arrays, "policy_json": np.array(json.dumps(info))})
+    plain = {k: v for k, v in arrays.items() if not k.startswith("feature_proj")}
+    info = {**json.loads(str(arrays["policy_json"])), "encoder_features": 4}
+    with pytest.raises(LstmFileError, match="without a feature projection"):
+        LstmRuntime({**plain, "feature_scale": np.ones(4, np.float32), "feature_shift": np.zeros(4, np.float32),
+                     "policy_json": np.array(json.dumps(info))})
+
+
+def test_episode_plan_is_the_held_grasp_and_its_release():
+    """The plan read-out's target: the joints at the first closing that held and at the reopening after it."""
+    from pbdcae_gen.motion.plan_head import episode_plan
+    j = np.arange(20 * 12, dtype=np.float64).reshape(20, 12)
+    g = np.zeros(20)
+    g[3:5] = 1            # a miss: held 2 steps
+    g[8:16] = 1           # the grasp that held, released at 16
+    p = episode_plan(j, g)
+    assert np.array_equal(p[:12], j[8]) and np.array_equal(p[12:], j[16])
+    assert episode_plan(j, np.zeros(20)) is None
+    g2 = np.zeros(20)
+    g2[10:] = 1           # never released
+    assert episode_plan(j, g2) is None
+
+
+def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence(rec_demos, tmp_path, capsys):
+    """train lstm --plan-head --feature-hold K: the LSTM's features are a ridge read-out of the plan from
+    the features held over K frames; the policy file carries the map and the hold, and every backend's
+    loop feeds the LSTM the training sequence step for step (the hold's state included, reset between
+    episodes); bad uses are one line, nothing written."""
+    from pbdcae_gen.motion.plan_head import PLAN_OUTPUTS
+    from pbdcae_gen.motion.train import load_sequences
+    from pbdcae_gen.runtime.policy import Policy
+    enc = tmp_path / "enc"
+    train(TrainSettings(data=str(rec_demos), output=str(enc), variant="pb", preset="tiny", epochs=1, batch_size=8,
+                        frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
+    assert main(["train", "lstm", "--encoder", str(enc), "--data", str(rec_demos), "-o", str(tmp_path / "lstm"),
+                 "--epochs", "1", "--batch-size", "2", "--plan-head", "--feature-hold", "3", "--quiet"]) == 0
+    run = open_lstm_run(str(tmp_path / "lstm"))
+    proj = run.payload["encoder"]["projection"]
+    assert proj["hold"] == 3 and run.payload["dims"]["features"] == PLAN_OUTPUTS and "plan head" in proj["source"]
+    rt = LstmRuntime(run.host_arrays())
+    assert rt.hold.k == 3 and rt.proj[0].shape == (PLAN_OUTPUTS, load_checkpoint(str(enc))[0].cfg.feature_size)
+    _, _, split = load_sequences(str(enc), str(rec_demos), False, proj)
+    name, seq = split["train"][0]
+    assert np.array_equal(seq[3, :PLAN_OUTPUTS], seq[-1, :PLAN_OUTPUTS])     # held from step 3 on
+    assert not np.array_equal(seq[0, :PLAN_OUTPUTS], seq[3, :PLAN_OUTPUTS])
+    with DemoFile(str(rec_demos)) as d:
+        frames, joints = d.frames(name, slice(0, 5)), d.joints[name][:5]
+        grip = np.asarray(d.gripper[name]).reshape(-1)[:5]
+    for backend in ("golden", "cpu", "torch"):
+        pol = Policy.from_run(str(tmp_path / "lstm"), backend)
+        for episode in range(2):           # the second episode starts its hold afresh
+            pol.reset()
+            for t in range(5):
+                pol.step(np.asarray(frames[t]), joints[t], float(grip[t]))
+                assert np.allclose(pol.last_input, seq[t], atol=1e-4), (backend, episode, t)
+    capsys.readouterr()
+    base = ["train", "lstm", "--encoder", str(enc), "--data", str(rec_demos), "--epochs", "1", "--quiet"]
+    for extra, word in ((["--plan-head", "--feature-head"], "one projection"),
+                        (["--plan-head", "--plan-ridge", "-1"], "plan-ridge"),
+                        (["--feature-hold", "-2"], "feature-hold")):
+        out = tmp_path / f"bad{len(extra)}{extra[-1]}"
+        try:
+            code = main(base + ["-o", str(out)] + extra)
+        except SystemExit as exc:           # argparse's own range checks exit from the parser
+            code = exc.code
+        assert code == 2
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
+    out = tmp_path / "bad-oracle"
+    assert main(["train", "lstm", "--encoder", "oracle", "--data", str(rec_demos), "-o", str(out), "--epochs", "1",
+                 "--plan-head", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "no image features" in err and len(err.strip().splitlines()) == 1 and not out.exists(), err

@@ -116,6 +116,15 @@ def register(groups: dict) -> None:
     p.add_argument("--feature-head", action="store_true",
                    help="the LSTM's features are the encoder's motion head's outputs (train dcae --aux-weight), a "
                         "fixed linear map of its features that the host applies (docs/training.md)")
+    p.add_argument("--plan-head", action="store_true",
+                   help="the LSTM's features are a ridge read-out of the episode's plan (the joints at the grasp "
+                        "that held and at its release, from the recording), fit on the training episodes' "
+                        "features; a fixed linear map the host applies (docs/training.md)")
+    p.add_argument("--plan-ridge", type=NONNEGATIVE, default=0.1,
+                   help="the plan read-out's ridge penalty against the mean squared error")
+    p.add_argument("--feature-hold", type=count(0, 100000), default=0,
+                   help="the LSTM sees the mean of the episode's first K (projected) feature vectors, held from "
+                        "step K on (0: every step's own)")
     p.add_argument("--init-from", help="start from this LSTM run's weights and normalization (same encoder)")
     p.add_argument("--val-every", type=count(1, 1_000_000), default=10, help="multi-step validation every N epochs")
     p.add_argument("--device", default="auto")

@@ -85,8 +85,10 @@ def merge_runs(runs: list[str], output: str, force: bool = False) -> dict:
         if (p is None) != (p0 is None) or (p is not None and not (torch.equal(torch.as_tensor(p["weight"]),
                                                                               torch.as_tensor(p0["weight"]))
                                                                   and torch.equal(torch.as_tensor(p["bias"]),
-                                                                                  torch.as_tensor(p0["bias"])))):
-            raise PbdcaeError(f"{r}: its feature projection (`feature_head`) differs from {runs[0]}'s")
+                                                                                  torch.as_tensor(p0["bias"]))
+                                                                  and p.get("hold", 0) == p0.get("hold", 0))):
+            raise PbdcaeError(f"{r}: its feature projection (`feature_head`, `plan_head`, `feature_hold`) differs "
+                              f"from {runs[0]}'s")
         if pay["dims"] != pay0["dims"]:
             raise PbdcaeError(f"{r}: dims {pay['dims']} differ from {runs[0]}'s {pay0['dims']}")
         if not _same_normalizer(norm, norm0):

@@ -21,7 +21,7 @@ def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
         arrays.update(out_mean=norm.out_mean.astype(np.float32), out_std=norm.out_std.astype(np.float32),
                       out_residual=norm.residual.astype(np.float32))
     proj = encoder.get("projection")
-    if proj is not None:      # train lstm --feature-head: golden/lstm.py LstmRuntime.project
+    if proj is not None:      # train lstm --feature-head/--plan-head/--feature-hold: golden/lstm.py LstmRuntime.project
         arrays["feature_proj_w"] = np.asarray(proj["weight"], np.float32)
         arrays["feature_proj_b"] = np.asarray(proj["bias"], np.float32)
     for l in range(int(dims["layers"])):
@@ -34,7 +34,8 @@ def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
             "input": {"height": int(encoder["height"]), "width": int(encoder["width"]), "channels": "RGB uint8"},
             "encoder_hash": encoder["hash"], "encoder_variant": encoder["variant"],
             **({"encoder_features": int(np.asarray(proj["weight"]).shape[1]),
-                "feature_projection": "features = feature_proj_w f + feature_proj_b of the encoder's features f"}
+                "feature_projection": "features = feature_proj_w f + feature_proj_b of the encoder's features f",
+                "feature_hold": int(proj.get("hold", 0)), "projection_source": str(proj.get("source", ""))}
                if proj is not None else {}),
             "normalization": "z = (x - norm_mean) / norm_std, x = [features, joints (deg), gripper]",
             "output": ("x_next = out_residual * x + y * out_std + out_mean" if norm.is_residual

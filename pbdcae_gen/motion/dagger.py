@@ -213,9 +213,10 @@ def _run_dagger(s: DaggerSettings) -> dict:
 
 
 # The previous round's motion-model options carry over: its weights expect its head and
-# normalization, and dropping its event weighting would train a different recipe than was asked.
+# normalization, its features their projection, and dropping its event weighting would train a
+# different recipe than was asked.
 INHERITED = ("head", "feature_norm", "event_weight", "event_window", "joint_norm", "feature_weight", "gripper_weight",
-             "gripper_lead", "binary_gripper")
+             "gripper_lead", "binary_gripper", "feature_head", "plan_head", "plan_ridge", "feature_hold")
 
 
 def _read_state(path: str) -> dict:

@@ -32,6 +32,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from golden.lstm import hold_rows
+
 from ..lstm.checkpoint import load_lstm, save_lstm
 from ..lstm.model import MotionLSTM, Normalizer, chrono_init_
 from ..synth import oracle
@@ -40,6 +42,7 @@ from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
 from .features import extract
+from .plan_head import plan_projection
 from .losses import BinaryGripper, ChunkHead, motor_loss, multi_step_prediction, paper_losses
 from .visits import dagger_targets, load_visits, visit_files
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
@@ -53,7 +56,8 @@ RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "al
                      "hidden", "layers", "clip", "init", "joint_norm", "init_from", "dagger", "dagger_rounds",
                      "dagger_weight", "dagger_gripper_weight", "head", "feature_norm", "event_weight",
                      "event_window", "feature_weight", "gripper_weight", "gripper_lead",
-                     "binary_gripper", "chunk", "chunk_weight", "feature_head")
+                     "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
+                     "feature_hold")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm.model.Normalizer)
 HEADS = ("absolute", "residual")      # the output head (lstm/model.py)
@@ -90,6 +94,9 @@ class LstmSettings(RunSettings):
     chunk: int = 0                   # Lc: an auxiliary head predicts the motor part of the next `chunk` steps (losses.ChunkHead)
     chunk_weight: float = 1.0        # ... its weight in L
     feature_head: bool = False       # the LSTM sees the encoder's motion head's outputs, not its features (feature_projection)
+    plan_head: bool = False          # ... a ridge read-out of the episode's grasp and release poses (motion/plan_head.py)
+    plan_ridge: float = 0.1          # ... its penalty against the mean squared error
+    feature_hold: int = 0            # ... the mean of the first K projected feature vectors, held (golden.lstm.FeatureHold)
 
 
 def oracle_encoder_record(height: int, width: int) -> dict:
@@ -175,12 +182,23 @@ def feature_projection(encoder_run: str, model) -> dict:
     return {"weight": w.clone(), "bias": b.clone(), "source": f"motion head of {os.path.abspath(encoder_run)}"}
 
 
-def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False):
+def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False,
+                   plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0):
     """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
     encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py).
-    feature_head: True, or a record's projection: the features projected (feature_projection)."""
-    if feature_head and encoder_run == oracle.ORACLE:
-        raise PbdcaeError("feature_head True: the oracle has no image features to project (`encoder` oracle)")
+    feature_head: True, or a record's projection (its "hold" included): the features projected
+    (feature_projection); plan_head: projected by a ridge fit to the plan (plan_head.plan_projection);
+    hold > 0 alone: the identity projection, held.  Projected features are held as the runtime holds
+    them (golden.lstm.hold_rows)."""
+    if hold < 0:
+        raise PbdcaeError(f"feature_hold {hold}: expected >= 0 frames (0: no hold)")
+    if feature_head is True and plan_head:
+        raise PbdcaeError("plan_head True: `feature_head` is also set; the LSTM sees one projection")
+    wants = [name for name, on in (("feature_head", feature_head), ("plan_head", plan_head),
+                                   ("feature_hold", hold)) if on]
+    if wants and encoder_run == oracle.ORACLE:
+        raise PbdcaeError(f"{wants[0]} {'True' if wants[0] != 'feature_hold' else hold}: the oracle has no "
+                          f"image features to project (`encoder` oracle)")
     if encoder_run == oracle.ORACLE:
         with DemoFile(data) as demos:
             feats = oracle.dataset_features(demos)
@@ -192,10 +210,22 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         model, meta = load_checkpoint(encoder_run)
         feats = extract(model, data, progress=progress)
         proj = None
-        if feature_head:
-            proj = feature_projection(encoder_run, model) if feature_head is True else feature_head
+        if isinstance(feature_head, dict):
+            proj = feature_head
+        elif feature_head:
+            proj = {**feature_projection(encoder_run, model), "hold": int(hold)}
+        elif plan_head:
+            with DemoFile(data) as demos:
+                proj = plan_projection(feats, demos, demos.names("train"), hold, plan_ridge)
+            proj = {**proj, "weight": torch.from_numpy(proj["weight"]), "bias": torch.from_numpy(proj["bias"])}
+        elif hold:
+            e = model.cfg.feature_size
+            proj = {"weight": torch.eye(e), "bias": torch.zeros(e), "hold": int(hold),
+                    "source": f"identity, held over {hold} frame(s)"}
+        if proj is not None:
             w, b = np.asarray(proj["weight"], np.float32), np.asarray(proj["bias"], np.float32)
-            feats = {n: (f.astype(np.float32) @ w.T + b).astype(np.float32) for n, f in feats.items()}
+            k = int(proj.get("hold", 0))
+            feats = {n: hold_rows((f.astype(np.float32) @ w.T + b).astype(np.float32), k) for n, f in feats.items()}
         with DemoFile(data) as demos:
             split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
                      for s in ("train", "val")}
@@ -266,7 +296,8 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     ckpt = os.path.join(s.output, "lstm.pt")
     settings = asdict(s)
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
-    encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head)
+    encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head, s.plan_head, s.plan_ridge,
+                                        s.feature_hold)
     if s.gripper_lead < 0:
         raise PbdcaeError(f"gripper_lead {s.gripper_lead}: expected >= 0 steps")
     train_seqs = [lead_closings(x, s.gripper_lead) for _, x in split["train"]]
