@@ -59,6 +59,80 @@ def test_paper_preset_depth2_stall_and_sized_fifos():
             assert dataflow.run_model(plan, {n: d - 1}).period > tp.unbounded_period * (1 + dataflow.TOLERANCE)
 
 
+def _round_robin(specs, depths, frames, restart, overlap):
+    """The recursion of hw/tb/cycle_model.cpp, evaluated the plain way: sweep the stages in order,
+    each as far as it can go, until none moves.  Returns each stage's frame ends and stalls."""
+    n = len(specs)
+    nxt, tprev, gprev = [0] * n, [-1] * n, [-1] * n
+    stalls = [[0, 0, 0] for _ in range(n)]
+    done = [[None] * frames for _ in range(n)]
+    commit, read = [[] for _ in depths], [[] for _ in depths]
+    region = [None] * frames
+    moved = True
+    while moved:
+        moved = False
+        for i, s in enumerate(specs):
+            e = len(s["iters"])
+            while nxt[i] < e * frames:
+                f, j = divmod(nxt[i], e)
+                g = f * (s["trips"] + restart) + int(s["iters"][j])
+                base = g if tprev[i] < 0 else tprev[i] + g - gprev[i]
+                t, why = base, None
+                if s["rtok"][j] >= 0:
+                    k = f * s["reads"] + int(s["rtok"][j])
+                    if s["in"] < 0:
+                        avail = k + 1
+                    elif len(commit[s["in"]]) <= k:
+                        break
+                    else:
+                        avail = commit[s["in"]][k] + 1
+                    if avail > t:
+                        t, why = avail, 0
+                if s["wtok"][j] >= 0 and s["out"] >= 0 and depths[s["out"]] > 0:
+                    k, d = f * s["writes"] + int(s["wtok"][j]), depths[s["out"]]
+                    if k >= d:
+                        if len(read[s["out"]]) <= k - d:
+                            break
+                        if read[s["out"]][k - d] + 1 - s["latency"] > t:
+                            t, why = read[s["out"]][k - d] + 1 - s["latency"], 1
+                if not overlap and f > 0 and j == 0:
+                    if region[f - 1] is None:
+                        break
+                    if region[f - 1] + restart > t:
+                        t, why = region[f - 1] + restart, 2
+                if why is not None:
+                    stalls[i][why] += t - base
+                if s["rtok"][j] >= 0 and s["in"] >= 0:
+                    read[s["in"]].append(t)
+                if s["wtok"][j] >= 0 and s["out"] >= 0:
+                    commit[s["out"]].append(t + s["latency"])
+                if s["iters"][j] == s["trips"] - 1:
+                    done[i][f] = t + s["latency"]
+                    if all(d[f] is not None for d in done):
+                        region[f] = max(d[f] for d in done)
+                tprev[i], gprev[i] = t, g
+                nxt[i] += 1
+                moved = True
+    return done, stalls
+
+
+@pytest.mark.parametrize("cfg,folding", [CASES[0], CASES[4]], ids=["tiny", "odd"])
+def test_the_engines_worklist_gives_the_round_robins_times(cfg, folding):
+    """The C++ engine visits stages from a worklist; the recursion's solution is unique, so it must
+    equal a plain round-robin sweep, at every depth (1 word, 2, random, unbounded), with frames
+    overlapped or not."""
+    plan = make_plan(model_to_bundle(get_model(cfg)), folding)
+    specs = dataflow._specs(plan)
+    names = dataflow.stream_names(plan)
+    rng = np.random.default_rng(7)
+    for depths in ([1] * len(names), [2] * len(names), [0] * len(names), list(rng.integers(1, 9, len(names)))):
+        for overlap in (True, False):
+            r = dataflow._engine().run_model(specs, np.array(depths, np.int64), 2, dataflow.RESTART_CYCLES, overlap)
+            done, stalls = _round_robin(specs, [int(d) for d in depths], 2, dataflow.RESTART_CYCLES, overlap)
+            assert r["done"] == done, (depths, overlap)
+            assert [list(x) for x in zip(r["read_stall"], r["write_stall"], r["frame_stall"])] == stalls
+
+
 def test_a_mismatched_stage_is_a_named_deadlock(monkeypatch):
     plan = make_plan(model_to_bundle(get_model("tiny")))
     real = stage_kinds.stage_schedule

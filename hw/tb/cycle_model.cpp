@@ -12,8 +12,10 @@
 // beat per cycle, the sink takes one per cycle.
 //
 // The recursion has a unique solution (every dependency points at an earlier word), found
-// here by letting each stage advance as far as its inputs allow, round-robin, until all
+// here by letting each stage advance as far as its inputs allow, in any order, until all
 // are done or none can move: a deadlock, reported with the stage, stream and word it waits on.
+// The order is a worklist (a stopped stage waits for a neighbour to move); any order gives the
+// same times, tests/test_dataflow.py checks it against a plain round-robin.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
@@ -82,13 +84,24 @@ py::dict run_model(py::list stage_specs, py::array_t<i64> depths_in, i64 frames,
     }
     std::vector<i64> region_done(frames, kUnknown);
     const i64 n = (i64)st.size();
-    bool progress = true, all_done = false;
-    while (progress && !all_done) {
-        progress = false;
-        all_done = true;
-        for (i64 si = 0; si < n; si++) {
+    // A worklist of stages that may advance: a stage that stops is woken only by a neighbour's
+    // progress (its producer commits a word, its consumer frees a slot) or, without overlap, by a
+    // finished frame; with 2-word FIFOs a round-robin sweep visits each stage ~3x per event.
+    std::vector<i64> work;
+    std::vector<char> queued(n, 1);
+    for (i64 si = n - 1; si >= 0; si--) work.push_back(si);
+    auto wake = [&](i64 si) {
+        if (si >= 0 && si < n && !queued[si]) { queued[si] = 1; work.push_back(si); }
+    };
+    while (!work.empty()) {
+        const i64 si = work.back();
+        work.pop_back();
+        queued[si] = 0;
+        {
             Stage& s = st[si];
             const i64 E = (i64)s.iters.size(), total = E * frames;
+            const i64 before = s.next;
+            bool frame_finished = false;
             while (s.next < total) {
                 const i64 f = s.next / E, j = s.next % E;
                 const i64 g = f * (s.trips + restart) + s.iters[j];      // global iteration
@@ -134,14 +147,18 @@ py::dict run_model(py::list stage_specs, py::array_t<i64> depths_in, i64 frames,
                         if (o.done[f] == kUnknown) { region = false; break; }
                         latest = std::max(latest, o.done[f]);
                     }
-                    if (region) region_done[f] = latest;
+                    if (region) { region_done[f] = latest; frame_finished = true; }
                 }
                 s.t_prev = t;
                 s.g_prev = g;
                 s.next++;
-                progress = true;
             }
-            if (s.next < total) all_done = false;
+            if (s.next > before) {
+                wake(si - 1);                    // it may have freed a slot its producer waits for
+                wake(si + 1);                    // ... or committed a word its consumer waits for
+            }
+            if (frame_finished && !overlap)
+                for (i64 o = 0; o < n; o++) wake(o);
         }
     }
     py::dict out;

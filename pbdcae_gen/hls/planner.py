@@ -36,11 +36,20 @@ MAX_REWEIGH = 6             # target mode: rounds of weighing a resource over bu
 
 
 class PlanRefused(PbdcaeError):
-    """A goal the board cannot meet; .planned (or None) is the plan that would meet it, over budget."""
+    """A goal the board cannot meet; .planned (or None) is the plan that would meet it, over budget.
+    `planned` may be a function that makes it: sizing its FIFOs runs the cycle model a hundred
+    times or more, and a refusal in a storage tier the planner then leaves behind (_tiered) is
+    never shown, so it is made only when asked for."""
 
-    def __init__(self, message: str, planned: "Planned | None" = None):
+    def __init__(self, message: str, planned=None):
         super().__init__(message)
-        self.planned = planned
+        self._planned = planned
+
+    @property
+    def planned(self) -> "Planned | None":
+        if callable(self._planned):
+            self._planned = self._planned()
+        return self._planned
 
 
 @dataclass(frozen=True)
@@ -231,13 +240,13 @@ def _check_layers_fit(bundle: Bundle, every: dict[str, list[Option]], board: Boa
 
 
 def _refuse(message: str, bundle, options, bound, clock_mhz, board, budget, goal, fifo_overrides, fixed):
-    """PlanRefused with the plan that would meet the goal at `bound` cycles, budget ignored."""
+    """PlanRefused with the plan that would meet the goal at `bound` cycles, budget ignored (sized
+    only when the refusal's plan is asked for)."""
     plan = _build(bundle, options, bound, clock_mhz, board, fixed)
-    planned = None
-    if plan is not None:
-        tp = dataflow.sized(plan, fifo_overrides)
-        planned = Planned(plan, tp, plan_cost(plan), board, budget, goal, message)
-    raise PlanRefused(message, planned)
+
+    def planned():
+        return Planned(plan, dataflow.sized(plan, fifo_overrides), plan_cost(plan), board, budget, goal, message)
+    raise PlanRefused(message, planned if plan is not None else None)
 
 
 def _does_not_fit(bundle: Bundle, name: str, r: str, least: float, board: Board, budget: float,
