@@ -178,3 +178,27 @@ def test_exported_top_carries_the_sized_depths_and_ap_ctrl_chain(tmp_path):
         rc, out, err = run(*args, cwd=tmp_path)
         assert_clean_error(rc, err, needle)
     assert not (tmp_path / "x").exists()
+
+
+def test_fifo_sizing_is_cached_by_everything_it_depends_on(tmp_path, monkeypatch):
+    """size_fifos keeps each result in cache_dir()/fifo-sizing: the same plan is not modelled again;
+    other overrides or another goal are; a damaged entry is sized again, not trusted."""
+    monkeypatch.setattr(dataflow, "cache_dir", lambda: tmp_path)     # the engine's build stays where it is
+    plan = make_plan(model_to_bundle(get_model("tiny")))
+    first = dataflow.size_fifos(plan)
+    assert len(list((tmp_path / "fifo-sizing").iterdir())) == 1
+    real = dataflow._size_fifos
+    calls = []
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+    monkeypatch.setattr(dataflow, "_size_fifos", counted)
+    assert dataflow.size_fifos(plan) == first and not calls
+    name = dataflow.stream_names(plan)[1]
+    dataflow.size_fifos(plan, {name: 7})
+    dataflow.size_fifos(plan, goal_period=first[1]["period"] * 2)
+    assert len(calls) == 2 and len(list((tmp_path / "fifo-sizing").iterdir())) == 3
+    for entry in (tmp_path / "fifo-sizing").iterdir():
+        entry.write_text("{not json")
+    assert dataflow.size_fifos(plan) == first and len(calls) == 3

@@ -6,13 +6,16 @@ in hw/tb/cycle_model.cpp, with assumed pipeline depths (each stage kind's latenc
 "trip count" figures of the plan ignore stalls; a csynth report is the tool's own."""
 from __future__ import annotations
 
+import json
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from ..common.atomic import write_json_atomic
 from ..common.errors import PbdcaeError
-from ..common.native import host_extension, hw_dir
+from ..common.native import cache_dir, digest, host_extension, hw_dir
 from .kinds import KINDS, stage_schedule
 from .plan import DEFAULT_DEPTH, SRL_MAX_DEPTH, HardwarePlan, stream_names
 from .resources import fifo_cost as _fifo_cost
@@ -133,11 +136,42 @@ def size_fifos(plan: HardwarePlan, overrides: dict[str, int] | None = None,
     after a pool, in words of the pool, rather than after the window that fans each word out
     nine times); then each grown stream is cut back to the smallest depth that still meets it.
     goal_period (a planner's target) tightens the tolerance to it where the unbounded period allows.
-    Returns the depths and {unbounded_period, depth2_period, period, runs}."""
+    Returns the depths and {unbounded_period, depth2_period, period, runs}.
+    Cached in cache_dir()/fifo-sizing by a digest of everything the result depends on (the stages'
+    schedules, widths and depths, the overrides, the goal, this file and the engine's source): a
+    plan is sized once, however often it is planned, exported or reported."""
     names = stream_names(plan)
     bits = {n: max(1, s.out_bits) for n, s in zip(names, plan.stages)}
     overrides = dict(overrides or {})
     specs = _specs(plan)
+    key = _sizing_key(specs, names, bits, overrides, goal_period)
+    path = cache_dir() / "fifo-sizing" / f"{key[:32]}.json"
+    try:
+        hit = json.loads(path.read_text())
+        if hit.get("key") == key:
+            return {n: int(hit["depths"][n]) for n in names}, hit["info"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):   # absent or damaged: sized again
+        pass
+    depths, info = _size_fifos(plan, names, bits, overrides, goal_period, specs)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(str(path), {"key": key, "depths": depths, "info": info})
+    except OSError:                            # a read-only cache costs time, not the result
+        pass
+    return depths, info
+
+
+def _sizing_key(specs: list[dict], names: list[str], bits: dict, overrides: dict, goal_period) -> str:
+    parts = [Path(__file__).read_bytes(), (hw_dir() / "tb" / "cycle_model.cpp").read_bytes(),
+             json.dumps([names, bits, sorted(overrides.items()), repr(goal_period), FRAMES, RESTART_CYCLES,
+                         TOLERANCE, DEFAULT_DEPTH]).encode()]
+    for sp in specs:
+        parts += [np.ascontiguousarray(sp[k], np.int64).tobytes() for k in ("iters", "rtok", "wtok")]
+        parts.append(json.dumps([int(sp[k]) for k in ("trips", "latency", "in", "out", "reads", "writes")]).encode())
+    return digest(parts)
+
+
+def _size_fifos(plan: HardwarePlan, names: list[str], bits: dict, overrides: dict, goal_period, specs: list[dict]):
     runs = 0
 
     def model(depths):
