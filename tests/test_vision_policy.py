@@ -518,6 +518,20 @@ def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence
     with DemoFile(str(rec_demos)) as d:
         frames, joints = d.frames(name, slice(0, 5)), d.joints[name][:5]
         grip = np.asarray(d.gripper[name]).reshape(-1)[:5]
+    # --plan-teacher: the training episodes see their recorded plan, validation the read-out
+    from pbdcae_gen.motion.plan_head import episode_plan
+    _, _, taught = load_sequences(str(enc), str(rec_demos), False, False, True, 0.1, 3, True)
+    planned = 0
+    with DemoFile(str(rec_demos)) as d:
+        for n, x in taught["train"]:
+            plan = episode_plan(d.joints[n], d.gripper[n])
+            if plan is not None:
+                planned += 1
+                assert np.array_equal(x[:, :PLAN_OUTPUTS], np.broadcast_to(plan.astype(np.float32), (len(x), 24)))
+    assert planned >= 2
+    assert all(np.array_equal(a[1], b[1]) for a, b in zip(taught["val"], split["val"]))
+    with pytest.raises(PbdcaeError, match="plan_teacher True: needs `plan_head`"):
+        load_sequences(str(enc), str(rec_demos), False, False, False, 0.1, 3, True)
     for backend in ("golden", "cpu", "torch"):
         pol = Policy.from_run(str(tmp_path / "lstm"), backend)
         for episode in range(2):           # the second episode starts its hold afresh

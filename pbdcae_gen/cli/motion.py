@@ -122,6 +122,9 @@ def register(groups: dict) -> None:
                         "features; a fixed linear map the host applies (docs/training.md)")
     p.add_argument("--plan-ridge", type=NONNEGATIVE, default=0.1,
                    help="the plan read-out's ridge penalty against the mean squared error")
+    p.add_argument("--plan-teacher", action="store_true",
+                   help="with --plan-head: train on each training episode's recorded plan, the read-out only "
+                        "for validation and at run time")
     p.add_argument("--feature-hold", type=count(0, 100000), default=0,
                    help="the LSTM sees the mean of the episode's first K (projected) feature vectors, held from "
                         "step K on (0: every step's own)")

@@ -104,6 +104,9 @@ def build(project_dir: str | Path, parallel: int | None = None, defines: tuple[s
     objs = [str(out / f"{k}.o") for k in units]
     run_jobs([[cxx, "-o", str(tb_exe), str(tb_main_o), *objs],
               [cxx, "-shared", "-o", str(mod), str(binding_o), *objs]], parallel or 2, log)
+    if os.environ.get("PBDCAE_CSIM_LOG"):
+        with open(os.environ["PBDCAE_CSIM_LOG"], "a") as fh:
+            fh.write(f"{key[:16]} {time.time() - t0:.1f} {os.environ.get('PYTEST_CURRENT_TEST', '')}\n")
     return CsimBuild(tb_exe, mod, "pbdcae_csim", time.time() - t0, False)
 
 

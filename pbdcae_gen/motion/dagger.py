@@ -216,7 +216,8 @@ def _run_dagger(s: DaggerSettings) -> dict:
 # normalization, its features their projection, and dropping its event weighting would train a
 # different recipe than was asked.
 INHERITED = ("head", "feature_norm", "event_weight", "event_window", "joint_norm", "feature_weight", "gripper_weight",
-             "gripper_lead", "binary_gripper", "feature_head", "plan_head", "plan_ridge", "feature_hold")
+             "gripper_lead", "binary_gripper", "feature_head", "plan_head", "plan_ridge", "feature_hold",
+             "plan_teacher")
 
 
 def _read_state(path: str) -> dict:

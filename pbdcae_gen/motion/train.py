@@ -42,7 +42,7 @@ from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
 from .features import extract
-from .plan_head import plan_projection
+from .plan_head import episode_plan, plan_projection
 from .losses import BinaryGripper, ChunkHead, motor_loss, multi_step_prediction, paper_losses
 from .visits import dagger_targets, load_visits, visit_files
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
@@ -57,7 +57,7 @@ RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "al
                      "dagger_weight", "dagger_gripper_weight", "head", "feature_norm", "event_weight",
                      "event_window", "feature_weight", "gripper_weight", "gripper_lead",
                      "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
-                     "feature_hold")
+                     "feature_hold", "plan_teacher")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm.model.Normalizer)
 HEADS = ("absolute", "residual")      # the output head (lstm/model.py)
@@ -96,6 +96,7 @@ class LstmSettings(RunSettings):
     feature_head: bool = False       # the LSTM sees the encoder's motion head's outputs, not its features (feature_projection)
     plan_head: bool = False          # ... a ridge read-out of the episode's grasp and release poses (motion/plan_head.py)
     plan_ridge: float = 0.1          # ... its penalty against the mean squared error
+    plan_teacher: bool = False       # ... trained on the recording's own plan, the read-out only at run time
     feature_hold: int = 0            # ... the mean of the first K projected feature vectors, held (golden.lstm.FeatureHold)
 
 
@@ -183,13 +184,19 @@ def feature_projection(encoder_run: str, model) -> dict:
 
 
 def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False,
-                   plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0):
+                   plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0, plan_teacher: bool = False):
     """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
     encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py).
     feature_head: True, or a record's projection (its "hold" included): the features projected
     (feature_projection); plan_head: projected by a ridge fit to the plan (plan_head.plan_projection);
     hold > 0 alone: the identity projection, held.  Projected features are held as the runtime holds
-    them (golden.lstm.hold_rows)."""
+    them (golden.lstm.hold_rows).  plan_teacher (with plan_head): the training episodes' features are
+    their own recorded plan at every step (plan_head.episode_plan), the validation episodes keep
+    the read-out the policy runs on: trained on the read-out, whose error on the training episodes
+    is as large as anywhere, the LSTM learns to trust the plan only in part (the closed loop
+    closed 6-12 cm from the corner, docs/reproduction.md Issue 21 section 9)."""
+    if plan_teacher and not plan_head:
+        raise PbdcaeError("plan_teacher True: needs `plan_head` (it replaces the plan read-out in training)")
     if hold < 0:
         raise PbdcaeError(f"feature_hold {hold}: expected >= 0 frames (0: no hold)")
     if feature_head is True and plan_head:
@@ -226,6 +233,12 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
             w, b = np.asarray(proj["weight"], np.float32), np.asarray(proj["bias"], np.float32)
             k = int(proj.get("hold", 0))
             feats = {n: hold_rows((f.astype(np.float32) @ w.T + b).astype(np.float32), k) for n, f in feats.items()}
+        if plan_teacher:
+            with DemoFile(data) as demos:
+                for n in demos.names("train"):
+                    plan = episode_plan(demos.joints[n], demos.gripper[n])
+                    if plan is not None:        # no grasp and release recorded: the read-out stays
+                        feats[n] = np.broadcast_to(plan.astype(np.float32), feats[n].shape).copy()
         with DemoFile(data) as demos:
             split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
                      for s in ("train", "val")}
@@ -297,7 +310,7 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     settings = asdict(s)
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
     encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head, s.plan_head, s.plan_ridge,
-                                        s.feature_hold)
+                                        s.feature_hold, s.plan_teacher)
     if s.gripper_lead < 0:
         raise PbdcaeError(f"gripper_lead {s.gripper_lead}: expected >= 0 steps")
     train_seqs = [lead_closings(x, s.gripper_lead) for _, x in split["train"]]
