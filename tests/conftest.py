@@ -1,15 +1,27 @@
 """Shared fixtures: random models, bundles and generated/compiled projects, cached per session."""
 from __future__ import annotations
 
-import numpy as np
-import pytest
+import os
 
-from pbdcae_gen.vision.config import ModelConfig, preset
-from pbdcae_gen.vision.export import model_to_bundle
-from pbdcae_gen.hls.project import write_project
-from pbdcae_gen.hls.plan import make_plan
-from pbdcae_gen.vision.random_model import random_model
-from pbdcae_gen.hls.vectors import test_frames as make_test_frames
+# One math thread per test process, set before numpy and torch start their pools: `make test` runs
+# as many pytest workers as cores, and a torch pool per worker on top of that oversubscribes them;
+# the small per-step LSTM ops then wait on each other's threads (a 3-epoch LSTM test: 121 s with
+# torch's default 2 threads beside another busy process, 14 s with 1).
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+from pbdcae_gen.vision.config import ModelConfig, preset  # noqa: E402
+from pbdcae_gen.vision.export import model_to_bundle  # noqa: E402
+from pbdcae_gen.hls.project import write_project  # noqa: E402
+from pbdcae_gen.hls.plan import make_plan  # noqa: E402
+from pbdcae_gen.vision.random_model import random_model  # noqa: E402
+from pbdcae_gen.hls.vectors import test_frames as make_test_frames  # noqa: E402
+
+torch.set_num_threads(1)       # torch may have been imported (by a plugin) before the variable was set
 
 _models: dict = {}
 _projects: dict = {}
