@@ -58,3 +58,17 @@ def project_factory(tmp_path_factory):
 def frames_for(cfg, n_random: int, seed: int = 5) -> np.ndarray:
     c = config_of(cfg)
     return make_test_frames(3 + n_random, c.height, c.width, seed)
+
+
+# The files that take longest, first: `make test` hands whole files to its two workers in
+# collection order (--dist loadfile), so a heavy file collected last ran alone for ~5 minutes at
+# the end of a 17-minute run.  Longest first lets the workers finish together.  Order measured on
+# the 2-core EPYC (2026-12-17); a new heavy file only costs balance until it is listed.
+HEAVY_FIRST = ("test_fuzz.py", "test_csim.py", "test_vision_policy.py", "test_planner.py", "test_dataflow.py",
+               "test_planner_cli.py", "test_weight_storage.py", "test_cpu_encoder.py", "test_cli.py",
+               "test_deploy.py", "test_lstm.py", "test_training.py", "test_board_runtime.py", "test_dagger.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: k for k, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(HEAVY_FIRST)))     # stable: file order kept within
