@@ -61,6 +61,18 @@ VARIANTS = {
                           "outputs as the LSTM's features), seed 0, --backend cpu (pb-s0 without the projection)",
     "pb-feature-head-s1": "the same, seed 1",
     "pb-feature-head-ensemble2": "train ensemble of pb-feature-head-s0 and -s1, --backend cpu",
+    # session 6: the plan read-out (train lstm --plan-head) as the LSTM's input, on enc_w1d, --backend cpu
+    "pb-plan-hold10-s0": "PB LSTM, pb-feature-head's recipe with --plan-head --feature-hold 10 in place of "
+                         "--feature-head (trained on the read-out), seed 0",
+    "pb-plan-hold10-s1": "the same, seed 1",
+    "pb-plan-teacher-hold10-s0": "PB LSTM, --plan-head --feature-hold 10 --plan-teacher (trained on the recorded "
+                                 "plans, the read-out at run time), seed 0",
+    "pb-plan-teacher-hold10-s1": "the same, seed 1",
+    "pb-plan-teacher-hold10-ensemble2": "train ensemble of pb-plan-teacher-hold10-s0 and -s1",
+    "pb-plan-teacher-hold1-s0": "PB LSTM, --plan-head --feature-hold 1 --plan-teacher (the read-out of frame 0 "
+                                "alone), seed 0",
+    "pb-plan-teacher-hold1-s1": "the same, seed 1",
+    "pb-plan-teacher-hold1-ensemble2": "train ensemble of pb-plan-teacher-hold1-s0 and -s1",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {
@@ -73,6 +85,11 @@ DIAGNOSTICS = {
                          "scenes, over the approach (benchmarks/issue21/temporal_readback.py)",
     "expert_gripper": "oracle-first-event's joints with the scripted operator's gripper decision at every "
                       "visited state (benchmarks/issue21/expert_gripper.py)",
+    "plan_readout": "the plan read-out (motion/plan_head.py) from enc_w1d's features on many_rec.h5's 25 "
+                    "validation episodes, grasp and release tips in cm (benchmarks/issue21/plan_readout.py)",
+    "plan_readout_closed_loop": "the held read-out pb-plan-teacher-hold10-s1 sees in its own closed loop after 1, 5 "
+                                "and 12 steps, grasp tip against the corner, cm (benchmarks/issue21/plan_readout_closed_loop.py)",
+    "plan_readout_closed_loop_hold1": "the same for pb-plan-teacher-hold1-s1 (frame 0 alone)",
 }
 # ensembles/<name>.json: benchmarks/issue21/ensemble.py's closed loop of the members' mean (the
 # same mean `train ensemble` builds into one LSTM), with the members' own rollouts beside it
@@ -89,7 +106,8 @@ ENSEMBLES = {
 RUN_KEYS = ("data", "epochs", "batch_size", "lr", "lr_schedule", "lr_min", "frames_per_epoch", "init_from",
             "aux_weight", "aux_ahead", "foreground_weight", "encoder", "head", "feature_norm", "event_weight",
             "event_window", "variant", "preset", "gripper_weight", "gripper_lead",
-            "feature_weight", "binary_gripper", "chunk", "chunk_weight", "seed")
+            "feature_weight", "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
+            "feature_hold", "plan_teacher", "seed")
 
 
 def _read(path):

@@ -113,8 +113,11 @@ def _beyond(variants, scale: dict) -> list[Step]:
 # the paper's recipe, --event-weight and --head residual folded 0/50, this 15-38/50 by seed (0-3);
 # an ensemble of `members` seeds (train ensemble) 36/50; the 4 of 6 that fold most on validation
 # scenes, train ensemble --select 4: 45/50 and 49/50 on two test scene sets, section 8); the image
-# policies' LSTMs see the encoder's motion head (--feature-head: PB 2 and 4/50 against 0, 0, 0/50)
+# policies' LSTMs see the plan read-out of the first frame(s), taught with the recorded plans
+# (section 9: --plan-head --feature-hold 10 --plan-teacher 6 and 6/50, merged 6/50; the motion
+# head, --feature-head, 2 and 4/50, merged 0/50)
 VISION_MOTION = "--feature-norm first --event-weight 4"
+VISION_INPUT = "--plan-head --feature-hold 1 --plan-teacher"
 
 
 def _ensemble(name: str, train: str, folder: str, scale: dict, backend: str) -> list[Step]:
@@ -154,7 +157,7 @@ def _vision(variants, scale: dict) -> list[Step]:
                               "runs/pb-dense/model.pt", resumable=True))
         steps += _ensemble(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{encoder} --data {{d}}/many.h5 "
                            f"--epochs {{many_lstm_epochs}} --batch-size {{many_lstm_batch}} --val-every 5 "
-                           f"{VISION_MOTION} --feature-head", f"runs/{v}-lstm", scale, _backend(v))
+                           f"{VISION_MOTION} {VISION_INPUT}", f"runs/{v}-lstm", scale, _backend(v))
     steps += _tests(variants, "runs/{v}-lstm", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}",
                     VISION_MOTION, scale)
     steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}" for v in variants)
