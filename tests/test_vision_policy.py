@@ -530,6 +530,15 @@ def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence
                 assert np.array_equal(x[:, :PLAN_OUTPUTS], np.broadcast_to(plan.astype(np.float32), (len(x), 24)))
     assert planned >= 2
     assert all(np.array_equal(a[1], b[1]) for a, b in zip(taught["val"], split["val"]))
+    # --feature-hold alone: the identity projection, held
+    from golden.lstm import hold_rows
+    from pbdcae_gen.motion.features import extract
+    rec, _, alone = load_sequences(str(enc), str(rec_demos), False, False, False, 0.1, 3)
+    raw = extract(load_checkpoint(str(enc))[0], str(rec_demos), progress=False)
+    n0, x0 = alone["train"][0]
+    nfe = raw[n0].shape[1]
+    assert rec["projection"]["hold"] == 3 and np.array_equal(np.asarray(rec["projection"]["weight"]), np.eye(nfe))
+    assert np.allclose(x0[:, :nfe], hold_rows(raw[n0], 3), atol=1e-6)
     with pytest.raises(PbdcaeError, match="plan_teacher True: needs `plan_head`"):
         load_sequences(str(enc), str(rec_demos), False, False, False, 0.1, 3, True)
     for backend in ("golden", "cpu", "torch"):
