@@ -249,6 +249,54 @@ def test_held_target_skips_grasps_that_did_not_hold(rec_demos):
     assert not np.array_equal(motion_targets(str(rec_demos), [name], 7)[0][0, :12], j[grasp])
 
 
+def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(rec_demos, tmp_path):
+    """--aux-target plan: every step's target is the episode's plan (the joints at the held grasp and
+    at its release), NaN in an episode without one; --aux-frames K: steps from K on are NaN (not
+    taught).  The dense-only stage caches only the taught frames and still trains."""
+    from pbdcae_gen.vision.motion_head import episode_plan
+    with DemoFile(str(rec_demos)) as d:
+        names = d.names("train")
+        j, g = np.asarray(d.joints[names[0]]), np.asarray(d.gripper[names[0]])
+    plan = episode_plan(j, g)
+    tg = motion_targets(str(rec_demos), names[:1], 7, "plan")[0]
+    assert tg.shape == (len(j), 24) and np.array_equal(tg, np.broadcast_to(plan.astype(np.float32), tg.shape))
+    first = motion_targets(str(rec_demos), names[:2], 7, "next", first=3)
+    assert all(np.isfinite(e[:3]).all() and np.isnan(e[3:]).all() for e in first)
+    assert np.array_equal(first[0][:3], motion_targets(str(rec_demos), names[:1], 7)[0][:3])
+    with pytest.raises(PbdcaeError, match="aux_frames -1"):
+        motion_targets(str(rec_demos), names[:1], 7, "plan", first=-1)
+    # an episode that never reopens the gripper has no plan: all NaN, and a file of only such is refused
+    from pbdcae_gen.data.demofile import DemoWriter
+    with DemoFile(str(rec_demos)) as d:
+        frames = d.frames(names[0], slice(0, 6))
+        h, w = d.height, d.width
+    closed = tmp_path / "closed.h5"
+    with DemoWriter(str(closed), h, w) as out:
+        out.add_episode("ep0", frames, j[:6], np.ones((6, 1), np.float32), rate_hz=10.0, source="test",
+                        robot="test", split="train")
+    with pytest.raises(PbdcaeError, match="no training step has a motion-head target"):
+        motion_targets(str(closed), ["ep0"], 7, "plan")
+    assert np.isnan(motion_targets(str(closed), ["ep0"], 7, "next", first=0)[0]).sum() == 0
+    start = tmp_path / "start"
+    train(TrainSettings(data=str(rec_demos), output=str(start), variant="pb", preset="tiny", epochs=1,
+                        batch_size=8, frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
+    assert main(["train", "dcae", "--variant", "pb", "--preset", "tiny", "--data", str(rec_demos), "--init-from",
+                 str(start), "--aux-weight", "1", "--dense-only", "--aux-target", "plan", "--aux-frames", "2",
+                 "--batch-size", "4", "--epochs", "2", "--threads", "1", "--quiet", "-o", str(tmp_path / "plan")]) == 0
+    log = (tmp_path / "plan" / "log.csv").read_text().splitlines()
+    n_plans = sum(1 for e in motion_targets(str(rec_demos), names, 7, "plan") if np.isfinite(e[0, 0]))
+    frames_seen = int(log[-1].split(",")[log[0].split(",").index("frames_seen")])
+    assert n_plans > 2 and frames_seen == 2 * 2 * n_plans          # 2 epochs x 2 frames per planned episode
+    a, _ = load_checkpoint(str(tmp_path / "plan"))
+    s0, _ = load_checkpoint(str(start))
+    assert not torch.equal(a.state_dict()["fcs.0.weight"], s0.state_dict()["fcs.0.weight"])
+    # the full training masks the steps without a target instead
+    train(TrainSettings(data=str(rec_demos), output=str(tmp_path / "full"), variant="pb", preset="tiny", epochs=1,
+                        batch_size=8, frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1,
+                        aux_weight=1.0, aux_target="plan", aux_frames=1))
+    assert json.loads((tmp_path / "full" / "run.json").read_text())["aux_frames"] == 1
+
+
 def test_encoder_with_motion_head_resumes_exactly_and_stays_golden_exact(rec_demos, tmp_path):
     base = dict(data=str(rec_demos), variant="pb", preset="tiny", epochs=2, batch_size=8, seed=3,
                 frames_per_epoch=64, val_frames=16, device="cpu", progress=False, threads=1, aux_weight=2.0,
@@ -480,7 +528,7 @@ def test_feature_hold_is_a_running_mean_then_held_and_the_file_field_is_checked(
 
 def test_episode_plan_is_the_held_grasp_and_its_release():
     """The plan read-out's target: the joints at the first closing that held and at the reopening after it."""
-    from pbdcae_gen.motion.plan_head import episode_plan
+    from pbdcae_gen.vision.motion_head import episode_plan
     j = np.arange(20 * 12, dtype=np.float64).reshape(20, 12)
     g = np.zeros(20)
     g[3:5] = 1            # a miss: held 2 steps
@@ -519,7 +567,7 @@ def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence
         frames, joints = d.frames(name, slice(0, 5)), d.joints[name][:5]
         grip = np.asarray(d.gripper[name]).reshape(-1)[:5]
     # --plan-teacher: the training episodes see their recorded plan, validation the read-out
-    from pbdcae_gen.motion.plan_head import episode_plan
+    from pbdcae_gen.vision.motion_head import episode_plan
     _, _, taught = load_sequences(str(enc), str(rec_demos), False, False, True, 0.1, 3, True)
     planned = 0
     with DemoFile(str(rec_demos)) as d:

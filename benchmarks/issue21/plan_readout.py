@@ -12,7 +12,8 @@ import numpy as np, torch
 from golden.lstm import hold_rows
 from pbdcae_gen.data.demofile import DemoFile
 from pbdcae_gen.motion.features import extract
-from pbdcae_gen.motion.plan_head import episode_plan, plan_projection
+from pbdcae_gen.motion.plan_head import plan_projection
+from pbdcae_gen.vision.motion_head import episode_plan
 from pbdcae_gen.synth import kinematics
 from pbdcae_gen.vision.checkpoint import load_checkpoint
 

@@ -97,7 +97,12 @@ def register(groups: dict) -> None:
     p.add_argument("--aux-ahead", type=count(1, 100000), default=20, help="steps ahead of the motion head's second target")
     p.add_argument("--aux-target", choices=AUX_TARGETS, default="next",
                    help="the motion head's first target: the joints at the next gripper change (next), or at the "
-                        "next change skipping grasps the recording shows did not hold, reopened soon after (held)")
+                        "next change skipping grasps the recording shows did not hold, reopened soon after (held); "
+                        "plan: the episode's plan, the joints at the grasp that held and at its release, from "
+                        "every frame (the target of train lstm --plan-head; --aux-ahead unused)")
+    p.add_argument("--aux-frames", type=count(0, 100000), default=0,
+                   help="teach the motion head on each episode's first K frames only (0: every frame); with "
+                        "--aux-target plan and K 1: the frame a --feature-hold 1 plan read-out sees")
     p.add_argument("--dense-only", action="store_true",
                    help="with --init-from and --aux-weight: train FC1/FC2 for the motion head alone, the "
                         "convolutions frozen (their bits cached by the CPU encoder; no reconstruction)")

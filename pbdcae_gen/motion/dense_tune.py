@@ -13,7 +13,8 @@ result is an ordinary PB encoder (export, golden, C-sim and the CPU encoder as b
 decoder is not trained here and no longer matches the features: a PSNR of this encoder says
 nothing, and run.json records --dense-only.
 
-Cached frames: --frames-per-epoch evenly spaced frames of the training split (all of it when 0);
+Cached frames: --frames-per-epoch evenly spaced frames of the training split (all of it when 0),
+of them the ones the head has a target for (--aux-frames K: each episode's first K);
 every epoch visits all of them in an order fixed by (seed, epoch).  Checkpoints at the end of
 every epoch (model, the head, the optimizer); --resume continues from the last one exactly.
 """
@@ -49,14 +50,17 @@ def cached_inputs(model, data: str, names: list[str], index: np.ndarray, progres
     bundle = model_to_bundle(model)
     enc = CpuEncoder(bundle, threads=1)
     last_pool = [lay.name for lay in bundle.layers if lay.name.startswith("pool")][-1]
+    # each episode's frames are read from its first to its last step in `index`, one episode at a time
+    lo, hi = np.full(len(names), np.iinfo(np.int64).max), np.full(len(names), -1)
+    np.minimum.at(lo, index[:, 0], index[:, 1])
+    np.maximum.at(hi, index[:, 0], index[:, 1])
     out = None
     with DemoFile(data) as demos:
-        frames = {e: None for e in np.unique(index[:, 0])}
+        held, frames = -1, None
         for i, (e, t) in enumerate(tqdm(index, desc="conv bits", unit="frame", disable=not progress)):
-            if frames[e] is None:
-                frames = {k: None for k in frames}            # one episode's frames in memory at a time
-                frames[e] = demos.frames(names[e])
-            bits = enc.run_layers(frames[e][t])[last_pool].reshape(-1)
+            if e != held:
+                held, frames = e, demos.frames(names[e], slice(int(lo[e]), int(hi[e]) + 1))
+            bits = enc.run_layers(frames[t - lo[e]])[last_pool].reshape(-1)
             if out is None:
                 out = np.empty((len(index), (bits.size + 7) // 8), np.uint8)
             out[i] = np.packbits(bits)
@@ -69,7 +73,7 @@ def _unpack(packed: np.ndarray, n: int) -> torch.Tensor:
 
 
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch",
-                     "init_from", "aux_weight", "aux_ahead", "aux_target", "dense_only")
+                     "init_from", "aux_weight", "aux_ahead", "aux_target", "aux_frames", "dense_only")
 
 
 def train_dense(s) -> dict:
@@ -106,7 +110,9 @@ def _train_dense(s) -> dict:
         raise PbdcaeError(f"variant {s.variant!r}: expected 'pb', the variant of {s.init_from} (`dense_only`)")
     train_set = FrameDataset(s.data, "train", model.cfg.height, model.cfg.width, max_frames=s.frames_per_epoch,
                              ram_cache_bytes=0)
-    per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target)
+    per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target, s.aux_frames)
+    # only the steps the head is taught are cached (all of them unless aux_frames or a plan is missing)
+    train_set.index = train_set.index[[bool(np.isfinite(per_episode[e][t, 0])) for e, t in train_set.index]]
     mu, sd = target_normalization(per_episode)
     targets = torch.from_numpy(np.stack([(per_episode[e][t] - mu) / sd for e, t in train_set.index]).astype(np.float32))
     torch.manual_seed(s.seed)

@@ -2,11 +2,12 @@
 LSTM's features (issue 21, docs/training.md).
 
 The plan is what the recording says the arm will do with the towel: the 12 joints at the grasp that
-held and the 12 at its release (vision.motion_head.gripper_changes "held": its first closing and the
-reopening after it).  From the recording only (joints, gripper), so the recipe is deployable.  The
-read-out is a ridge regression from the features the LSTM is fed (held over the first frames when
-`feature_hold` > 0, golden.lstm.FeatureHold) to the plan, fit on the training episodes; the host runs
-it as the policy's feature projection (golden/lstm.py), so the encoder and its hardware are unchanged.
+held and the 12 at its release (vision.motion_head.episode_plan: its first held closing and the
+reopening after it; `train dcae --aux-target plan` teaches the encoder the same target).  From
+the recording only (joints, gripper), so the recipe is deployable.  The read-out is a ridge
+regression from the features the LSTM is fed (held over the first frames when `feature_hold` > 0,
+golden.lstm.FeatureHold) to the plan, fit on the training episodes; the host runs it as the
+policy's feature projection (golden/lstm.py), so the encoder and its hardware are unchanged.
 
 Why not the encoder's motion head (--feature-head): that head predicts the next gripper change from
 each frame, so its target jumps from the grasp to the release mid-episode and its read-out drifts as
@@ -20,24 +21,9 @@ import numpy as np
 from golden.lstm import hold_rows
 
 from ..common.errors import PbdcaeError
-from ..vision.motion_head import gripper_changes
+from ..vision.motion_head import episode_plan
 
 PLAN_OUTPUTS = 24          # 12 joints at the held grasp, 12 at its release
-
-
-def episode_plan(joints: np.ndarray, gripper: np.ndarray) -> np.ndarray | None:
-    """(24,) float64: the joints at the episode's first held closing and at the reopening after it;
-    None when the recording has no closing followed by a reopening."""
-    closed = np.asarray(gripper).reshape(-1) >= 0.5
-    changes = gripper_changes(closed, "held")
-    starts = [c for c in changes if closed[c]]
-    if not starts:
-        return None
-    ends = [c for c in changes if c > starts[0] and not closed[c]]
-    if not ends:
-        return None
-    j = np.asarray(joints, np.float64)
-    return np.concatenate([j[starts[0]], j[ends[0]]])
 
 
 def plan_projection(features: dict, demos, names: list[str], hold: int, ridge: float) -> dict:

@@ -38,11 +38,12 @@ from ..lstm.checkpoint import load_lstm, save_lstm
 from ..lstm.model import MotionLSTM, Normalizer, chrono_init_
 from ..synth import oracle
 from ..vision.checkpoint import load_checkpoint, model_hash, resolve_model_path
+from ..vision.motion_head import episode_plan
 from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
 from .features import extract
-from .plan_head import episode_plan, plan_projection
+from .plan_head import plan_projection
 from .losses import BinaryGripper, ChunkHead, motor_loss, multi_step_prediction, paper_losses
 from .visits import dagger_targets, load_visits, visit_files
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
@@ -191,7 +192,7 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     (feature_projection); plan_head: projected by a ridge fit to the plan (plan_head.plan_projection);
     hold > 0 alone: the identity projection, held.  Projected features are held as the runtime holds
     them (golden.lstm.hold_rows).  plan_teacher (with plan_head): the training episodes' features are
-    their own recorded plan at every step (plan_head.episode_plan), the validation episodes keep
+    their own recorded plan at every step (vision.motion_head.episode_plan), the validation episodes keep
     the read-out the policy runs on: trained on the read-out, whose error on the training episodes
     is as large as anywhere, the LSTM learns to trust the plan only in part (the closed loop
     closed 6-12 cm from the corner, docs/reproduction.md Issue 21 section 9)."""

@@ -8,7 +8,7 @@ from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 
 
-AUX_TARGETS = ("next", "held")
+AUX_TARGETS = ("next", "held", "plan")
 HELD_FRACTION = 1 / 3    # "held": a closing held < this x the episode's longest hold did not hold
 
 
@@ -27,25 +27,60 @@ def gripper_changes(closed: np.ndarray, target: str) -> np.ndarray:
     return np.sort(changes[(changes > 0) & (changes < len(closed))])
 
 
-def motion_targets(data: str, names: list[str], ahead: int, target: str = "next") -> list[np.ndarray]:
+def episode_plan(joints: np.ndarray, gripper: np.ndarray) -> np.ndarray | None:
+    """(24,) float64: the joints at the episode's first held closing and at the reopening after it
+    (gripper_changes "held"); None when the recording has no closing followed by a reopening."""
+    closed = np.asarray(gripper).reshape(-1) >= 0.5
+    changes = gripper_changes(closed, "held")
+    starts = [c for c in changes if closed[c]]
+    if not starts:
+        return None
+    ends = [c for c in changes if c > starts[0] and not closed[c]]
+    if not ends:
+        return None
+    j = np.asarray(joints, np.float64)
+    return np.concatenate([j[starts[0]], j[ends[0]]])
+
+
+def motion_targets(data: str, names: list[str], ahead: int, target: str = "next",
+                   first: int = 0) -> list[np.ndarray]:
     """Per episode (T, 2 * joints) float32: the joints at the next change of the gripper command
     after each step (the last step's where none follows; `target` "held" skips grasps that did not
-    hold, gripper_changes), and the joints `ahead` steps later (clamped to the last step).  From the
+    hold, gripper_changes), and the joints `ahead` steps later (clamped to the last step).
+    `target` "plan": the episode's plan at every step (episode_plan: the joints at the held grasp
+    and at its release; `ahead` unused), NaN for an episode without one.  `first` > 0: steps from
+    `first` on are NaN, i.e. not targets (the head is taught on each episode's first frames only,
+    the ones a plan read-out of frame 0 sees).  NaN rows are left out of the loss.  From the
     recording only."""
     if target not in AUX_TARGETS:
         raise PbdcaeError(f"aux_target {target!r}: expected one of {', '.join(AUX_TARGETS)}")
+    if first < 0:
+        raise PbdcaeError(f"aux_frames {first}: expected a step count >= 0 (0: every step)")
     out = []
     with DemoFile(data) as demos:
         for n in names:
             j = np.asarray(demos.joints[n], np.float32)
             g = np.asarray(demos.gripper[n], np.float32).reshape(-1) >= 0.5
             t = len(j)
-            changes = gripper_changes(g, target)
-            # index of the first change strictly after each step, else the last step
-            pos = np.searchsorted(changes, np.arange(t), side="right")
-            nxt = np.append(changes, t - 1)[pos]
-            later = np.minimum(np.arange(t) + ahead, t - 1)
-            out.append(np.concatenate([j[nxt], j[later]], axis=1))
+            if target == "plan":
+                plan = episode_plan(j, g)
+                rows = np.full((t, 2 * j.shape[1]), np.nan, np.float32) if plan is None else \
+                    np.broadcast_to(plan.astype(np.float32), (t, 2 * j.shape[1])).copy()
+            else:
+                changes = gripper_changes(g, target)
+                # index of the first change strictly after each step, else the last step
+                pos = np.searchsorted(changes, np.arange(t), side="right")
+                nxt = np.append(changes, t - 1)[pos]
+                later = np.minimum(np.arange(t) + ahead, t - 1)
+                rows = np.concatenate([j[nxt], j[later]], axis=1)
+            if first:
+                rows[first:] = np.nan
+            out.append(rows)
+    if not any(np.isfinite(e[:, 0]).any() for e in out):
+        raise PbdcaeError(f"{data}: no training step has a motion-head target (aux_target {target!r}"
+                          + (f", aux_frames {first}" if first else "")
+                          + ("; `plan` needs episodes with a closing of the gripper and a reopening after it"
+                             if target == "plan" else "") + ")")
     return out
 
 
@@ -53,6 +88,7 @@ def target_normalization(per_episode: list[np.ndarray]) -> tuple[np.ndarray, np.
     """(mean, std) of the targets over all steps; each of the two groups of joints shares one
     std (their RMS), so that the head's loss weighs degrees alike within a group."""
     flat = np.concatenate(per_episode).astype(np.float64)
+    flat = flat[np.isfinite(flat[:, 0])]             # steps without a target (motion_targets)
     half = flat.shape[1] // 2
     sd = np.array([np.sqrt(np.mean(flat[:, k * half:(k + 1) * half].std(0) ** 2)) for k in (0, 1)])
     return flat.mean(0), np.maximum(np.repeat(sd, half), 1e-3)

@@ -13,7 +13,9 @@ With --aux-weight W (issue 21, "features that keep what the task needs"): a line
 the 64 features predicts what the recording says the arm does next, and W times its loss is
 added: the joints at the next change of the gripper command (before the grasp: the grasp
 pose; while holding: the release pose) and the joints --aux-ahead steps later, normalized
-(mean and pooled std over the training frames).  Only frames, joints and gripper are used,
+(mean and pooled std over the training frames); with --aux-target plan the episode's plan (the
+joints at the grasp that held and at its release) from every frame, and with --aux-frames K
+from each episode's first K frames only.  Only frames, joints and gripper are used,
 what a real recording holds.  Why: reconstruction is dominated by the table, and its
 features read the grasped corner back no better than the mean; the grasp pose depends on
 exactly that corner.  The head is discarded like the decoder: the encoder, its bundle and
@@ -53,7 +55,7 @@ from ..synth.scene import Demonstrator
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from",
-                     "foreground_weight", "aux_weight", "aux_ahead", "aux_target")
+                     "foreground_weight", "aux_weight", "aux_ahead", "aux_target", "aux_frames")
 FOREGROUND_LEVELS = 20     # grey levels off the background that make a pixel foreground (sensor noise sigma <= 5)
 
 
@@ -102,7 +104,9 @@ class TrainSettings(RunSettings):
     foreground_weight: float = 0.0   # > 0: pixels off the scene's static background weigh 1 + this (foreground_mask)
     aux_weight: float = 0.0          # > 0: weight of the motion head's loss (motion_targets)
     aux_ahead: int = 20              # ... whose second target is the joints this many steps ahead
-    aux_target: str = "next"         # ... whose first is at the next gripper change; "held": skipping misses
+    aux_target: str = "next"         # ... whose first is at the next gripper change; "held": skipping misses;
+                                     #     "plan": the episode's plan (held grasp and release joints)
+    aux_frames: int = 0              # > 0: the head is taught on each episode's first this many steps only
     dense_only: bool = False         # motion/dense_tune.py: the dense layers alone, convolutions frozen
 
 
@@ -169,7 +173,7 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
     model = PBDCAE(cfg).to(d.device)
     params = list(model.parameters())
     if s.aux_weight > 0:
-        per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target)
+        per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target, s.aux_frames)
         mu, sd = target_normalization(per_episode)
         aux_targets = [torch.from_numpy(((e - mu) / sd).astype(np.float32)) for e in per_episode]
         aux = torch.nn.Linear(cfg.feature_size, len(mu)).to(d.device)
@@ -257,7 +261,9 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
             rec_loss = loss.item()           # the logged train loss and PSNR stay the reconstruction's
             if aux is not None:
                 target = torch.stack([aux_targets[e][t] for e, t in train_set.index[np.asarray(idx)]]).to(d.device)
-                loss = loss + s.aux_weight * F.mse_loss(aux(z), target)
+                taught = torch.isfinite(target[:, 0])        # steps without a target (motion_targets)
+                if taught.any():
+                    loss = loss + s.aux_weight * F.mse_loss(aux(z[taught]), target[taught])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
