@@ -14,7 +14,9 @@ still misses the grasp, because its 64 features barely hold the towel corner
 (a missed grasp reopened and retried), the encoder trained with a motion head beside the
 reconstruction (the joints at the next gripper change and 20 steps ahead, from the recording
 only), then its dense layers for the motion head alone (--dense-only) on 3,000 short
-demonstrations, the LSTM with first-step feature normalization and the gripper events
+demonstrations, then for the episode's plan from each one's first frame (--aux-target plan
+--aux-frames 1), the LSTM on the plan read out of the first frame (taught with the recorded
+plans), with first-step feature normalization and the gripper events
 weighted, trained with `members` seeds (6 at full scale), of which the `select` (4) that fold
 most on 50 validation scenes (rollout seed 100) are merged into one LSTM that predicts their
 mean (train ensemble --select; on the oracle 45/50 and 49/50 on two test scene sets, where the
@@ -59,14 +61,14 @@ SCALES = {
                  lstm_epochs=100, lstm_batch=8, many_lstm_epochs=40, many_lstm_batch=32,
                  rounds=2, dagger_episodes=50, dagger_epochs=10, roll_episodes=50, steps=480, threads=1,
                  recovery_rate=0.3, aux_weight=0.1, vis_epochs=2, vis_frames=12000, scenes=2000,
-                 dense_epochs=4, dense_frames=0, short=3000, members=6, select=4),
+                 dense_epochs=4, dense_frames=0, plan_epochs=120, short=3000, members=6, select=4),
     "ci": dict(preset="tiny", episodes=6, length=40, many=9, many_val=3,
                dcae_epochs=1, dcae_frames=64, tune_epochs=1, tune_frames=64, dcae_batch=16,
                paper_dcae_epochs=1, paper_dcae_frames=64,
                lstm_epochs=2, lstm_batch=2, many_lstm_epochs=2, many_lstm_batch=4,
                rounds=1, dagger_episodes=2, dagger_epochs=1, roll_episodes=2, steps=30, threads=1,
                recovery_rate=0.5, aux_weight=0.1, vis_epochs=1, vis_frames=64, scenes=15,
-               dense_epochs=1, dense_frames=64, short=6, members=3, select=2),
+               dense_epochs=1, dense_frames=64, plan_epochs=1, short=6, members=3, select=2),
 }
 
 _DCAE = ("train dcae --variant {v} --preset {preset} --batch-size {dcae_batch} --lr-schedule cosine --lr-min 1e-5 "
@@ -155,13 +157,21 @@ def _vision(variants, scale: dict) -> list[Step]:
                               "--epochs {dense_epochs} --batch-size 256 --frames-per-epoch {dense_frames} "
                               "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
                               "runs/pb-dense/model.pt", resumable=True))
+            # then taught the plan from each short demonstration's first frame, the one the LSTM's
+            # read-out sees (--feature-hold 1): frame-0 plan read-out 2.15 -> 1.62 cm (section 10)
+            encoder = "pb-plan"
+            steps.append(Step("dcae-pb-plan", "train dcae --variant pb --preset {preset} --data {d}/short.h5 "
+                              "-o {d}/runs/pb-plan --init-from {d}/runs/pb-dense --aux-weight 1 --dense-only "
+                              "--aux-target plan --aux-frames 1 --epochs {plan_epochs} --batch-size 64 "
+                              "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
+                              "runs/pb-plan/model.pt", resumable=True))
         steps += _ensemble(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{encoder} --data {{d}}/many.h5 "
                            f"--epochs {{many_lstm_epochs}} --batch-size {{many_lstm_batch}} --val-every 5 "
                            f"{VISION_MOTION} {VISION_INPUT}", f"runs/{v}-lstm", scale, _backend(v))
     steps += _tests(variants, "runs/{v}-lstm", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}",
                     VISION_MOTION, scale)
     steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}" for v in variants)
-                      + (" {d}/runs/pb-dense" if "pb" in variants else "")
+                      + (" {d}/runs/pb-dense {d}/runs/pb-plan" if "pb" in variants else "")
                       + " --data {d}/scenes.h5 --probe both -o {d}/readback", "readback/readback.json"))
     if "pb" in variants:
         steps.append(Step("policy", "export {d}/runs/pb-lstm --format policy -o {d}/policy", "policy/bundle.pbb"))

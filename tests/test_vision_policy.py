@@ -421,8 +421,10 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     with DemoFile(str(out / "many.h5")) as d:
         assert any(bool(d.attrs(n)["recovery"]) for n in d.names())
     run = open_lstm_run(str(out / "runs" / "pb-lstm"))
-    assert run.encoder_path.endswith("pb-dense/model.pt") and "projection" in run.payload["encoder"]
+    assert run.encoder_path.endswith("pb-plan/model.pt") and "projection" in run.payload["encoder"]
     assert json.loads((out / "runs" / "pb-dense" / "run.json").read_text())["dense_only"] is True
+    plan_run = json.loads((out / "runs" / "pb-plan" / "run.json").read_text())
+    assert plan_run["init_from"].endswith("pb-dense") and (plan_run["aux_target"], plan_run["aux_frames"]) == ("plan", 1)
     for k in range(3):                  # the ci scale's ensembles: 2 of 3 seeds kept by validation rollouts
         oracle_run = json.loads((out / "runs" / f"oracle-lstm-s{k}" / "run.json").read_text())
         assert oracle_run["event_weight"] == 4.0 and oracle_run["feature_norm"] == "first" and oracle_run["seed"] == k
@@ -434,7 +436,7 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
         assert [os.path.basename(c["run"]) for c in sel["candidates"]] == [f"{v}-lstm-s{k}" for k in range(3)]
         assert ens["dims"]["hidden"] == 2 * ens["meta"]["member_hidden"]
     rb = json.loads((out / "readback" / "readback.json").read_text())
-    assert {r["probe"] for r in rb["results"]} == {"ridge", "mlp"} and len(rb["results"]) == 4
+    assert {r["probe"] for r in rb["results"]} == {"ridge", "mlp"} and len(rb["results"]) == 6     # 3 encoders x 2 probes
     assert (out / "policy" / "bundle.pbb").is_file() and (out / "policy" / "host" / "lstm.npz").is_file()
     assert json.loads((out / "rollouts" / "pb" / "rollouts.json").read_text())["backend"] == "cpu"
     assert any("--aux-weight" in " ".join(a) for s, a in argv.items() if s.name == "dcae-pb")

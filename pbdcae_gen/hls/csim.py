@@ -40,7 +40,9 @@ def _flags(project: Path, manifest: dict, defines: tuple[str, ...] = ()) -> list
     -D macros (PBDCAE_AP_UINT_ROMS: the weight ROMs in their synthesis form, weight_storage.h)."""
     ap_inc, is_vitis = ap_types_include()
     tb = project / "tb"
-    flags = ["-std=c++14", "-O2", *WARNINGS, "-fPIC", "-fvisibility=hidden",
+    # -O1: on the test suite's 21 C-sim builds of tests/test_csim.py, 202 s against 238 s at -O2 (the
+    # builds dominate; the frames run slightly slower); -O0 takes 351 s (ap_int uninlined)
+    flags = ["-std=c++14", "-O1", *WARNINGS, "-fPIC", "-fvisibility=hidden",
              f"-DAP_INT_MAX_W={int(manifest.get('ap_int_max_w', 4096))}", *(f"-D{d}" for d in defines),
              "-I", str(project / "src"), "-I", str(project / "src" / "kernels"), "-I", str(tb),
              # our checking hls_stream.h precedes every other copy
