@@ -5,7 +5,8 @@ folders (nothing typed in).
 
 Expects under ROOT the layout of `pbdcae-gen recipe run vision -o ROOT` (docs/reproduction.md,
 "Issue 21"), whatever part of it exists:
-  runs/<v>/ (train dcae), runs/<v>-lstm/ and runs/oracle-lstm/ (train lstm): log.csv, run.json
+  runs/<v>/ (train dcae; runs/pb-dense, runs/pb-plan: its dense-only stages), runs/<v>-lstm/ and
+  runs/oracle-lstm/ (train lstm): log.csv, run.json
   rollouts/<v>/rollouts.json, rollouts/oracle/rollouts.json    closed loop, 50 new scenes
   readback/readback.json                                        eval readback on new scenes
   eval-lstm/lstm.json                                           the paper's open-loop test (75-scene set)
@@ -73,6 +74,11 @@ VARIANTS = {
                                 "alone), seed 0",
     "pb-plan-teacher-hold1-s1": "the same, seed 1",
     "pb-plan-teacher-hold1-ensemble2": "train ensemble of pb-plan-teacher-hold1-s0 and -s1",
+    # session 7: the same LSTM recipe on enc_p1, enc_w1d's dense layers taught the frame-0 plan
+    # (train dcae --dense-only --aux-target plan --aux-frames 1), --backend cpu
+    "pb-plan-encoder-s0": "PB LSTM, pb-plan-teacher-hold1's recipe on enc_p1 (runs/pb-plan), seed 0",
+    "pb-plan-encoder-s1": "the same, seed 1",
+    "pb-plan-encoder-ensemble2": "train ensemble of pb-plan-encoder-s0 and -s1",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {
@@ -90,6 +96,12 @@ DIAGNOSTICS = {
     "plan_readout_closed_loop": "the held read-out pb-plan-teacher-hold10-s1 sees in its own closed loop after 1, 5 "
                                 "and 12 steps, grasp tip against the corner, cm (benchmarks/issue21/plan_readout_closed_loop.py)",
     "plan_readout_closed_loop_hold1": "the same for pb-plan-teacher-hold1-s1 (frame 0 alone)",
+    "plan_readout_frame0_enc_w1d": "ridge read-outs of the grasp joints from frame 0's features, FC1 bits and last "
+                                   "pool bits of enc_w1d, fit on the first frames of short.h5 and scenes.h5, scored on "
+                                   "many_rec.h5's 425 (benchmarks/issue21/plan_readout_frame0.py)",
+    "plan_readout_frame0_enc_p1": "the same for enc_p1 (runs/pb-plan)",
+    "plan_readout_closed_loop_plan_encoder": "the frame-0 read-out pb-plan-encoder-s0 sees in its own closed loop "
+                                             "(benchmarks/issue21/plan_readout_closed_loop.py)",
 }
 # ensembles/<name>.json: benchmarks/issue21/ensemble.py's closed loop of the members' mean (the
 # same mean `train ensemble` builds into one LSTM), with the members' own rollouts beside it
@@ -107,7 +119,7 @@ RUN_KEYS = ("data", "epochs", "batch_size", "lr", "lr_schedule", "lr_min", "fram
             "aux_weight", "aux_ahead", "foreground_weight", "encoder", "head", "feature_norm", "event_weight",
             "event_window", "variant", "preset", "gripper_weight", "gripper_lead",
             "feature_weight", "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
-            "feature_hold", "plan_teacher", "seed")
+            "feature_hold", "plan_teacher", "aux_target", "aux_frames", "dense_only", "seed")
 
 
 def _read(path):
@@ -173,6 +185,8 @@ def main():
                 enc = {"aux": _budget(os.path.join(runs, v))}
                 if v == "pb" and _budget(os.path.join(runs, "pb-dense")):
                     enc["dense_only"] = _budget(os.path.join(runs, "pb-dense"))
+                if v == "pb" and _budget(os.path.join(runs, "pb-plan")):
+                    enc["dense_only_plan"] = _budget(os.path.join(runs, "pb-plan"))
             success[v] = {**_rollout(p, f"{v} policy of the vision recipe", _budget(lstm)), "encoder_training": enc}
     if success:
         out["rollout_success_vision"] = success
@@ -198,8 +212,8 @@ def main():
     p = os.path.join(a.root, "readback", "readback.json")
     if os.path.isfile(p):
         rb = _read(p)
-        # "pb": the encoder the PB policy runs on (runs/pb-dense, else runs/pb); "all": every row
-        policy_enc = next((os.path.realpath(os.path.join(runs, n)) for n in ("pb-dense", "pb")
+        # "pb": the encoder the PB policy runs on (runs/pb-plan, else runs/pb-dense, else runs/pb); "all": every row
+        policy_enc = next((os.path.realpath(os.path.join(runs, n)) for n in ("pb-plan", "pb-dense", "pb")
                            if os.path.exists(os.path.join(runs, n))), None)
         rows = {f"{os.path.basename(os.path.realpath(r['encoder']).removesuffix('/model.pt'))}:{r['probe']}": {
             "encoder": os.path.relpath(r["encoder"], a.root), "val_error_cm": round(r["val_error_cm"], 3),

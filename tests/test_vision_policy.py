@@ -16,7 +16,7 @@ from golden.lstm import LstmFileError, LstmRuntime
 from pbdcae_gen.artefacts import open_lstm_run
 from pbdcae_gen.cli import main
 from pbdcae_gen.common.errors import PbdcaeError
-from pbdcae_gen.data.demofile import DemoFile
+from pbdcae_gen.data.demofile import DemoFile, DemoWriter
 from pbdcae_gen.data.synthesize import synthesize
 from pbdcae_gen.vision.model import feature_integers
 from pbdcae_gen.lstm.model import MotionLSTM, Normalizer
@@ -29,7 +29,7 @@ from pbdcae_gen.lstm.export import policy_arrays
 from pbdcae_gen.synth.script import synthesize_episode
 from pbdcae_gen.vision.checkpoint import load_checkpoint
 from pbdcae_gen.vision.export import model_to_bundle
-from pbdcae_gen.vision.motion_head import gripper_changes
+from pbdcae_gen.vision.motion_head import episode_plan, gripper_changes
 from pbdcae_gen.vision.train import TrainSettings, motion_targets, train
 
 
@@ -253,7 +253,6 @@ def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(re
     """--aux-target plan: every step's target is the episode's plan (the joints at the held grasp and
     at its release), NaN in an episode without one; --aux-frames K: steps from K on are NaN (not
     taught).  The dense-only stage caches only the taught frames and still trains."""
-    from pbdcae_gen.vision.motion_head import episode_plan
     with DemoFile(str(rec_demos)) as d:
         names = d.names("train")
         j, g = np.asarray(d.joints[names[0]]), np.asarray(d.gripper[names[0]])
@@ -266,7 +265,6 @@ def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(re
     with pytest.raises(PbdcaeError, match="aux_frames -1"):
         motion_targets(str(rec_demos), names[:1], 7, "plan", first=-1)
     # an episode that never reopens the gripper has no plan: all NaN, and a file of only such is refused
-    from pbdcae_gen.data.demofile import DemoWriter
     with DemoFile(str(rec_demos)) as d:
         frames = d.frames(names[0], slice(0, 6))
         h, w = d.height, d.width
@@ -530,7 +528,6 @@ def test_feature_hold_is_a_running_mean_then_held_and_the_file_field_is_checked(
 
 def test_episode_plan_is_the_held_grasp_and_its_release():
     """The plan read-out's target: the joints at the first closing that held and at the reopening after it."""
-    from pbdcae_gen.vision.motion_head import episode_plan
     j = np.arange(20 * 12, dtype=np.float64).reshape(20, 12)
     g = np.zeros(20)
     g[3:5] = 1            # a miss: held 2 steps
@@ -569,7 +566,6 @@ def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence
         frames, joints = d.frames(name, slice(0, 5)), d.joints[name][:5]
         grip = np.asarray(d.gripper[name]).reshape(-1)[:5]
     # --plan-teacher: the training episodes see their recorded plan, validation the read-out
-    from pbdcae_gen.vision.motion_head import episode_plan
     _, _, taught = load_sequences(str(enc), str(rec_demos), False, False, True, 0.1, 3, True)
     planned = 0
     with DemoFile(str(rec_demos)) as d:
