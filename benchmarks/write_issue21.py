@@ -102,6 +102,9 @@ DIAGNOSTICS = {
     "plan_readout_frame0_enc_p1": "the same for enc_p1 (runs/pb-plan)",
     "plan_readout_closed_loop_plan_encoder": "the frame-0 read-out pb-plan-encoder-s0 sees in its own closed loop "
                                              "(benchmarks/issue21/plan_readout_closed_loop.py)",
+    "plan_given_p1_s0": "pb-plan-encoder-s0's closed loop given the operator's own plan of each scene in place of its "
+                        "read-out (the operator's hidden state; benchmarks/issue21/plan_given_rollout.py)",
+    "plan_given_p1_ens2": "the same for pb-plan-encoder-ensemble2 (models/pb-vision)",
 }
 # ensembles/<name>.json: benchmarks/issue21/ensemble.py's closed loop of the members' mean (the
 # same mean `train ensemble` builds into one LSTM), with the members' own rollouts beside it

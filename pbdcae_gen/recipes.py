@@ -158,12 +158,12 @@ def _vision(variants, scale: dict) -> list[Step]:
                               "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
                               "runs/pb-dense/model.pt", resumable=True))
             # then taught the plan from each short demonstration's first frame, the one the LSTM's
-            # read-out sees (--feature-hold 1): frame-0 plan read-out 2.15 -> 1.62 cm (section 10)
+            # read-out sees (--feature-hold 1): frame-0 plan read-out 2.15 -> 1.61 cm (section 10)
             encoder = "pb-plan"
             steps.append(Step("dcae-pb-plan", "train dcae --variant pb --preset {preset} --data {d}/short.h5 "
                               "-o {d}/runs/pb-plan --init-from {d}/runs/pb-dense --aux-weight 1 --dense-only "
                               "--aux-target plan --aux-frames 1 --epochs {plan_epochs} --batch-size 64 "
-                              "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
+                              "--lr-schedule cosine --lr-min 0 --threads {threads} --quiet",
                               "runs/pb-plan/model.pt", resumable=True))
         steps += _ensemble(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{encoder} --data {{d}}/many.h5 "
                            f"--epochs {{many_lstm_epochs}} --batch-size {{many_lstm_batch}} --val-every 5 "
