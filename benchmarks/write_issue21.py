@@ -79,6 +79,8 @@ VARIANTS = {
     "pb-plan-encoder-s0": "PB LSTM, pb-plan-teacher-hold1's recipe on enc_p1 (runs/pb-plan), seed 0",
     "pb-plan-encoder-s1": "the same, seed 1",
     "pb-plan-encoder-ensemble2": "train ensemble of pb-plan-encoder-s0 and -s1",
+    "pb-plan-encoder-s2": "the same as pb-plan-encoder-s0, seed 2",
+    "pb-plan-encoder-ensemble3": "train ensemble of pb-plan-encoder-s0, -s1 and -s2 (models/pb-vision)",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {
@@ -104,7 +106,7 @@ DIAGNOSTICS = {
                                              "(benchmarks/issue21/plan_readout_closed_loop.py)",
     "plan_given_p1_s0": "pb-plan-encoder-s0's closed loop given the operator's own plan of each scene in place of its "
                         "read-out (the operator's hidden state; benchmarks/issue21/plan_given_rollout.py)",
-    "plan_given_p1_ens2": "the same for pb-plan-encoder-ensemble2 (models/pb-vision)",
+    "plan_given_p1_ens2": "the same for pb-plan-encoder-ensemble2",
 }
 # ensembles/<name>.json: benchmarks/issue21/ensemble.py's closed loop of the members' mean (the
 # same mean `train ensemble` builds into one LSTM), with the members' own rollouts beside it
