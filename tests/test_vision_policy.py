@@ -249,7 +249,7 @@ def test_held_target_skips_grasps_that_did_not_hold(rec_demos):
     assert not np.array_equal(motion_targets(str(rec_demos), [name], 7)[0][0, :12], j[grasp])
 
 
-def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(rec_demos, tmp_path):
+def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(rec_demos, tmp_path, capsys):
     """--aux-target plan: every step's target is the episode's plan (the joints at the held grasp and
     at its release), NaN in an episode without one; --aux-frames K: steps from K on are NaN (not
     taught).  The dense-only stage caches only the taught frames and still trains."""
@@ -285,6 +285,18 @@ def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(re
     n_plans = sum(1 for e in motion_targets(str(rec_demos), names, 7, "plan") if np.isfinite(e[0, 0]))
     frames_seen = int(log[-1].split(",")[log[0].split(",").index("frames_seen")])
     assert n_plans > 2 and frames_seen == 2 * 2 * n_plans          # 2 epochs x 2 frames per planned episode
+    # --frames-per-epoch draws from the taught frames, not the taught frames from an evenly spaced subset
+    # of every frame (which would hold few first frames)
+    sub = ["train", "dcae", "--variant", "pb", "--preset", "tiny", "--data", str(rec_demos), "--init-from",
+           str(start), "--aux-weight", "1", "--dense-only", "--aux-target", "plan", "--aux-frames", "1",
+           "--batch-size", "4", "--epochs", "1", "--threads", "1", "--quiet"]
+    assert main(sub + ["--frames-per-epoch", "4", "-o", str(tmp_path / "sub")]) == 0
+    sub_log = (tmp_path / "sub" / "log.csv").read_text().splitlines()
+    assert int(sub_log[-1].split(",")[sub_log[0].split(",").index("frames_seen")]) == 4
+    capsys.readouterr()
+    assert main(sub + ["--frames-per-epoch", "1", "-o", str(tmp_path / "one")]) == 2
+    assert "1 training frame(s) with a motion-head target" in capsys.readouterr().err
+    assert not (tmp_path / "one").exists()
     a, _ = load_checkpoint(str(tmp_path / "plan"))
     s0, _ = load_checkpoint(str(start))
     assert not torch.equal(a.state_dict()["fcs.0.weight"], s0.state_dict()["fcs.0.weight"])

@@ -35,9 +35,7 @@ class FrameDataset(torch.utils.data.Dataset):
             lengths = [demos.episode(n).length for n in self.names]
         self.index = np.concatenate([np.column_stack([np.full(n, e), np.arange(n)])
                                      for e, n in enumerate(lengths)]).astype(np.int64)
-        if max_frames and len(self.index) > max_frames:     # evenly spaced subset, deterministic
-            keep = np.linspace(0, len(self.index) - 1, max_frames).round().astype(np.int64)
-            self.index = self.index[keep]
+        self.index = evenly_spaced(self.index, max_frames)
         self._file, self._pid, self._frames = None, None, None
         # small data (the tiny preset, tests) is read once into memory, where random access is cheap;
         # anything larger streams from disk
@@ -50,6 +48,18 @@ class FrameDataset(torch.utils.data.Dataset):
 
     def __len__(self) -> int:
         return len(self.index)
+
+    def restrict(self, keep: np.ndarray, max_frames: int = 0) -> None:
+        """Keep the (episode, step) pairs of the index where `keep` holds, then at most `max_frames`
+        of them, evenly spaced (the constructor's max_frames, applied after the selection, so that a
+        subset is drawn from the frames that are wanted)."""
+        keep = np.asarray(keep, bool)
+        if keep.shape != (len(self.index),):
+            raise ValueError(f"keep: {keep.shape}, expected ({len(self.index)},)")
+        chosen = evenly_spaced(np.flatnonzero(keep), max_frames)
+        self.index = self.index[chosen]
+        if self._ram is not None:
+            self._ram = self._ram[chosen]
 
     def _episode_frames(self) -> list:
         """The frames dataset of every episode, opened once per process."""
@@ -71,6 +81,13 @@ class FrameDataset(torch.utils.data.Dataset):
             return [torch.from_numpy(f) for f in block]
         frames = self._episode_frames()
         return [torch.from_numpy(frames[e][t]) for e, t in self.index[np.asarray(indices, dtype=np.int64)]]
+
+
+def evenly_spaced(rows: np.ndarray, max_frames: int) -> np.ndarray:
+    """At most max_frames (0: all) of `rows`, evenly spaced and deterministic."""
+    if max_frames and len(rows) > max_frames:
+        return rows[np.linspace(0, len(rows) - 1, max_frames).round().astype(np.int64)]
+    return rows
 
 
 def stack_frames(batch: list) -> torch.Tensor:

@@ -40,7 +40,7 @@ def _flags(project: Path, manifest: dict, defines: tuple[str, ...] = ()) -> list
     -D macros (PBDCAE_AP_UINT_ROMS: the weight ROMs in their synthesis form, weight_storage.h)."""
     ap_inc, is_vitis = ap_types_include()
     tb = project / "tb"
-    # -O1: on the test suite's 21 C-sim builds of tests/test_csim.py, 202 s against 238 s at -O2 (the
+    # -O1: tests/test_csim.py (21 C-sim builds) in 202 s against 238 s at -O2 on a 2-core AMD EPYC Zen 2 (the
     # builds dominate; the frames run slightly slower); -O0 takes 351 s (ap_int uninlined)
     flags = ["-std=c++14", "-O1", *WARNINGS, "-fPIC", "-fvisibility=hidden",
              f"-DAP_INT_MAX_W={int(manifest.get('ap_int_max_w', 4096))}", *(f"-D{d}" for d in defines),

@@ -108,11 +108,14 @@ def _train_dense(s) -> dict:
                           f"(its frozen convolutions are read by the bit-packed CPU encoder)")
     if s.variant != model.cfg.variant:
         raise PbdcaeError(f"variant {s.variant!r}: expected 'pb', the variant of {s.init_from} (`dense_only`)")
-    train_set = FrameDataset(s.data, "train", model.cfg.height, model.cfg.width, max_frames=s.frames_per_epoch,
-                             ram_cache_bytes=0)
+    train_set = FrameDataset(s.data, "train", model.cfg.height, model.cfg.width, ram_cache_bytes=0)
     per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target, s.aux_frames)
-    # only the steps the head is taught are cached (all of them unless aux_frames or a plan is missing)
-    train_set.index = train_set.index[[bool(np.isfinite(per_episode[e][t, 0])) for e, t in train_set.index]]
+    # only the steps the head is taught are cached (all of them unless aux_frames or a plan is missing),
+    # of them frames_per_epoch evenly spaced
+    train_set.restrict([bool(np.isfinite(per_episode[e][t, 0])) for e, t in train_set.index], s.frames_per_epoch)
+    if len(train_set) < 2:
+        raise PbdcaeError(f"{s.data}: {len(train_set)} training frame(s) with a motion-head target "
+                          f"(aux_target {s.aux_target!r}, aux_frames {s.aux_frames}); batch norm needs 2")
     mu, sd = target_normalization(per_episode)
     targets = torch.from_numpy(np.stack([(per_episode[e][t] - mu) / sd for e, t in train_set.index]).astype(np.float32))
     torch.manual_seed(s.seed)
