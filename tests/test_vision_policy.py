@@ -552,6 +552,67 @@ def test_episode_plan_is_the_held_grasp_and_its_release():
     assert episode_plan(j, g2) is None
 
 
+def test_task_space_plan_is_the_fingertip_at_the_grasp_and_the_release():
+    """--plan-space task: the plan's 24 joints become the right fingertip's position at the grasp and at the
+    release (the demonstrator's forward kinematics); an unknown space is one error naming the field."""
+    from pbdcae_gen.synth.kinematics import forward
+    from pbdcae_gen.vision.motion_head import plan_in_space
+    rng = np.random.default_rng(3)
+    j = rng.uniform(-40, 40, size=(20, 12))
+    g = np.zeros(20)
+    g[8:16] = 1
+    p = episode_plan(j, g, "task")
+    assert p.shape == (6,)
+    assert np.allclose(p[:3], forward("r", j[8, :6])["tip"]) and np.allclose(p[3:], forward("r", j[16, :6])["tip"])
+    assert not np.allclose(p[:3], forward("r", j[8, 6:])["tip"])        # the right arm, not the left
+    assert np.array_equal(plan_in_space(episode_plan(j, g), "joints"), episode_plan(j, g))
+    assert episode_plan(j, np.zeros(20), "task") is None
+    with pytest.raises(PbdcaeError, match="plan_space 'cartesian': expected one of joints, task"):
+        episode_plan(j, g, "cartesian")
+
+
+def test_plan_head_in_task_space_trains_on_the_recorded_fingertips(rec_demos, tmp_path, capsys):
+    """train lstm --plan-head --plan-space task --plan-teacher: six features, the training episodes' own
+    fingertip plan at every step, validation the read-out; recorded in run.json; the policy runs on
+    golden; without --plan-head it is refused in one line, nothing written."""
+    from pbdcae_gen.motion.plan_head import PLAN_OUTPUTS_TASK
+    from pbdcae_gen.motion.train import load_sequences
+    from pbdcae_gen.runtime.policy import Policy
+    enc = tmp_path / "enc"
+    train(TrainSettings(data=str(rec_demos), output=str(enc), variant="pb", preset="tiny", epochs=1, batch_size=8,
+                        frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
+    out = tmp_path / "lstm"
+    assert main(["train", "lstm", "--encoder", str(enc), "--data", str(rec_demos), "-o", str(out), "--epochs", "1",
+                 "--batch-size", "2", "--plan-head", "--plan-space", "task", "--plan-teacher", "--feature-hold", "1",
+                 "--quiet"]) == 0
+    run = open_lstm_run(str(out))
+    assert run.payload["dims"]["features"] == PLAN_OUTPUTS_TASK
+    assert "fingertip" in run.payload["encoder"]["projection"]["source"]
+    assert json.load(open(out / "run.json"))["plan_space"] == "task"
+    _, _, taught = load_sequences(str(enc), str(rec_demos), False, False, True, 0.1, 1, True, "task")
+    planned = 0
+    with DemoFile(str(rec_demos)) as d:
+        for n, x in taught["train"]:
+            plan = episode_plan(d.joints[n], d.gripper[n], "task")
+            if plan is not None:
+                planned += 1
+                assert np.array_equal(x[:, :6], np.broadcast_to(plan.astype(np.float32), (len(x), 6)))
+    assert planned >= 2
+    pol = Policy.from_run(str(out), "golden")
+    with DemoFile(str(rec_demos)) as d:
+        name = d.names("val")[0]
+        frame, joints = np.asarray(d.frames(name, slice(0, 1))[0]), d.joints[name][0]
+    pol.reset()
+    pol.step(frame, joints, 0.0)
+    assert pol.last_input.shape[0] == PLAN_OUTPUTS_TASK + 13
+    capsys.readouterr()
+    bad = tmp_path / "bad"
+    assert main(["train", "lstm", "--encoder", str(enc), "--data", str(rec_demos), "-o", str(bad), "--epochs", "1",
+                 "--plan-space", "task", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "needs --plan-head" in err and len(err.strip().splitlines()) == 1 and not bad.exists(), err
+
+
 def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence(rec_demos, tmp_path, capsys):
     """train lstm --plan-head --feature-hold K: the LSTM's features are a ridge read-out of the plan from
     the features held over K frames; the policy file carries the map and the hold, and every backend's

@@ -9,6 +9,7 @@ from ..common.atomic import output_folder
 from ..common.options import NONNEGATIVE, POSITIVE, SEED, THREADS, count, number
 from ..common.outputs import check_output
 from ..runtime.gripper import RULES
+from ..vision.motion_head import PLAN_SPACES
 from .hardware import _refuse_existing
 from .settings import settings_from
 
@@ -125,6 +126,9 @@ def register(groups: dict) -> None:
     p.add_argument("--plan-teacher", action="store_true",
                    help="with --plan-head: train on each training episode's recorded plan, the read-out only "
                         "for validation and at run time")
+    p.add_argument("--plan-space", choices=PLAN_SPACES, default="joints",
+                   help="with --plan-head: the plan's coordinates, the 24 joints or 'task': where they put the "
+                        "right fingertip at the grasp and at the release (6, the robot's forward kinematics)")
     p.add_argument("--feature-hold", type=count(0, 100000), default=0,
                    help="the LSTM sees the mean of the episode's first K (projected) feature vectors, held from "
                         "step K on (0: every step's own)")

@@ -24,24 +24,27 @@ from ..common.errors import PbdcaeError
 from ..vision.motion_head import episode_plan
 
 PLAN_OUTPUTS = 24          # 12 joints at the held grasp, 12 at its release
+PLAN_OUTPUTS_TASK = 6      # --plan-space task: the fingertip's xyz at each (vision.motion_head.plan_in_space)
 
 
-def plan_projection(features: dict, demos, names: list[str], hold: int, ridge: float) -> dict:
-    """The projection record (weight (24, E), bias (24,), hold, source) of a ridge fit from every step
+def plan_projection(features: dict, demos, names: list[str], hold: int, ridge: float,
+                    space: str = "joints") -> dict:
+    """The projection record (weight (P, E), bias (P,), hold, source) of a ridge fit from every step
     of the training episodes' features, held as the LSTM will see them, to each episode's plan.
     The features are standardized for the fit; `ridge` is the penalty against the mean squared error
     over the fitted steps (scale-free in the episode count); the standardization is folded into
-    weight and bias."""
+    weight and bias.  `space`: the plan's coordinates (vision.motion_head.PLAN_SPACES; P = 24 joints
+    or 6 fingertip coordinates)."""
     if not (ridge >= 0 and np.isfinite(ridge)):
         raise PbdcaeError(f"plan_ridge {ridge}: expected a finite number >= 0")
     xs, ys = [], []
     for n in names:
-        plan = episode_plan(demos.joints[n], demos.gripper[n])
+        plan = episode_plan(demos.joints[n], demos.gripper[n], space)
         if plan is None:
             continue
         x = hold_rows(features[n], hold).astype(np.float64)
         xs.append(x)
-        ys.append(np.broadcast_to(plan, (len(x), PLAN_OUTPUTS)))
+        ys.append(np.broadcast_to(plan, (len(x), len(plan))))
     if len(xs) < 2:
         raise PbdcaeError(f"{demos.path}: plan_head needs at least 2 training episodes with a grasp and a "
                           f"release (a closing of the gripper followed by a reopening); {len(xs)} found")
@@ -55,4 +58,5 @@ def plan_projection(features: dict, demos, names: list[str], hold: int, ridge: f
     b = ym - w @ mu
     return {"weight": w.astype(np.float32), "bias": b.astype(np.float32), "hold": int(hold),
             "source": f"plan head: ridge {ridge:g} from the features held over {hold} frame(s) "
-                      f"to the joints at the held grasp and its release, {len(xs)} training episodes"}
+                      f"to the {'joints' if space == 'joints' else 'fingertip'} at the held grasp and its "
+                      f"release, {len(xs)} training episodes"}

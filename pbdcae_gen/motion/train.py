@@ -38,7 +38,7 @@ from ..lstm.checkpoint import load_lstm, save_lstm
 from ..lstm.model import MotionLSTM, Normalizer, chrono_init_
 from ..synth import oracle
 from ..vision.checkpoint import load_checkpoint, model_hash, resolve_model_path
-from ..vision.motion_head import episode_plan
+from ..vision.motion_head import PLAN_SPACES, episode_plan
 from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
@@ -58,7 +58,7 @@ RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "al
                      "dagger_weight", "dagger_gripper_weight", "head", "feature_norm", "event_weight",
                      "event_window", "feature_weight", "gripper_weight", "gripper_lead",
                      "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
-                     "feature_hold", "plan_teacher")
+                     "feature_hold", "plan_teacher", "plan_space")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm.model.Normalizer)
 HEADS = ("absolute", "residual")      # the output head (lstm/model.py)
@@ -98,6 +98,7 @@ class LstmSettings(RunSettings):
     plan_head: bool = False          # ... a ridge read-out of the episode's grasp and release poses (motion/plan_head.py)
     plan_ridge: float = 0.1          # ... its penalty against the mean squared error
     plan_teacher: bool = False       # ... trained on the recording's own plan, the read-out only at run time
+    plan_space: str = "joints"       # ... the plan's coordinates: "joints" (24) or "task" (fingertip, 6)
     feature_hold: int = 0            # ... the mean of the first K projected feature vectors, held (golden.lstm.FeatureHold)
 
 
@@ -185,7 +186,8 @@ def feature_projection(encoder_run: str, model) -> dict:
 
 
 def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False,
-                   plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0, plan_teacher: bool = False):
+                   plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0, plan_teacher: bool = False,
+                   plan_space: str = "joints"):
     """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
     encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py).
     feature_head: True, or a record's projection (its "hold" included): the features projected
@@ -195,9 +197,14 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     their own recorded plan at every step (vision.motion_head.episode_plan), the validation episodes keep
     the read-out the policy runs on: trained on the read-out, whose error on the training episodes
     is as large as anywhere, the LSTM learns to trust the plan only in part (the closed loop
-    closed 6-12 cm from the corner, docs/reproduction.md Issue 21 section 9)."""
+    closed 6-12 cm from the corner, docs/reproduction.md Issue 21 section 9).  plan_space: the plan's
+    coordinates, joints or the fingertip (vision.motion_head.plan_in_space)."""
     if plan_teacher and not plan_head:
         raise PbdcaeError("plan_teacher True: needs `plan_head` (it replaces the plan read-out in training)")
+    if plan_space not in PLAN_SPACES:
+        raise PbdcaeError(f"plan_space {plan_space!r}: expected one of {', '.join(PLAN_SPACES)}")
+    if plan_space != "joints" and not plan_head:
+        raise PbdcaeError(f"plan_space {plan_space!r}: needs `plan_head` (the coordinates of its read-out)")
     if hold < 0:
         raise PbdcaeError(f"feature_hold {hold}: expected >= 0 frames (0: no hold)")
     if feature_head is True and plan_head:
@@ -224,7 +231,7 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
             proj = {**feature_projection(encoder_run, model), "hold": int(hold)}
         elif plan_head:
             with DemoFile(data) as demos:
-                proj = plan_projection(feats, demos, demos.names("train"), hold, plan_ridge)
+                proj = plan_projection(feats, demos, demos.names("train"), hold, plan_ridge, plan_space)
             proj = {**proj, "weight": torch.from_numpy(proj["weight"]), "bias": torch.from_numpy(proj["bias"])}
         elif hold:
             e = model.cfg.feature_size
@@ -237,7 +244,7 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         if plan_teacher:
             with DemoFile(data) as demos:
                 for n in demos.names("train"):
-                    plan = episode_plan(demos.joints[n], demos.gripper[n])
+                    plan = episode_plan(demos.joints[n], demos.gripper[n], plan_space)
                     if plan is not None:        # no grasp and release recorded: the read-out stays
                         feats[n] = np.broadcast_to(plan.astype(np.float32), feats[n].shape).copy()
         with DemoFile(data) as demos:
@@ -311,7 +318,7 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     settings = asdict(s)
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
     encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head, s.plan_head, s.plan_ridge,
-                                        s.feature_hold, s.plan_teacher)
+                                        s.feature_hold, s.plan_teacher, s.plan_space)
     if s.gripper_lead < 0:
         raise PbdcaeError(f"gripper_lead {s.gripper_lead}: expected >= 0 steps")
     train_seqs = [lead_closings(x, s.gripper_lead) for _, x in split["train"]]

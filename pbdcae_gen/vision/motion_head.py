@@ -6,10 +6,15 @@ import numpy as np
 
 from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
+from ..robot import NUM_JOINTS
+from ..synth.kinematics import forward
 
 
 AUX_TARGETS = ("next", "held", "plan")
 HELD_FRACTION = 1 / 3    # "held": a closing held < this x the episode's longest hold did not hold
+# the plan's coordinates: "joints", the 12 joints at the grasp and at the release (24); "task", where
+# those joints put the right fingertip (synth/kinematics.py, the robot's forward kinematics: 2 x 3)
+PLAN_SPACES = ("joints", "task")
 
 
 def gripper_changes(closed: np.ndarray, target: str) -> np.ndarray:
@@ -27,9 +32,12 @@ def gripper_changes(closed: np.ndarray, target: str) -> np.ndarray:
     return np.sort(changes[(changes > 0) & (changes < len(closed))])
 
 
-def episode_plan(joints: np.ndarray, gripper: np.ndarray) -> np.ndarray | None:
-    """(24,) float64: the joints at the episode's first held closing and at the reopening after it
-    (gripper_changes "held"); None when the recording has no closing followed by a reopening."""
+def episode_plan(joints: np.ndarray, gripper: np.ndarray, space: str = "joints") -> np.ndarray | None:
+    """float64: the joints at the episode's first held closing and at the reopening after it
+    (gripper_changes "held"), (24,); space "task": the right fingertip's position (m) at each of
+    the two, (6,) (plan_in_space).  None when the recording has no closing followed by a reopening."""
+    if space not in PLAN_SPACES:
+        raise PbdcaeError(f"plan_space {space!r}: expected one of {', '.join(PLAN_SPACES)}")
     closed = np.asarray(gripper).reshape(-1) >= 0.5
     changes = gripper_changes(closed, "held")
     starts = [c for c in changes if closed[c]]
@@ -39,7 +47,20 @@ def episode_plan(joints: np.ndarray, gripper: np.ndarray) -> np.ndarray | None:
     if not ends:
         return None
     j = np.asarray(joints, np.float64)
-    return np.concatenate([j[starts[0]], j[ends[0]]])
+    return plan_in_space(np.concatenate([j[starts[0]], j[ends[0]]]), space)
+
+
+def plan_in_space(plan: np.ndarray, space: str) -> np.ndarray:
+    """A joint plan (24,) in `space`: unchanged for "joints"; for "task" the right fingertip at the
+    grasp and at the release (6,).  Why task space: the joints of a pose are a nonlinear function of
+    where the corner lies, and an LSTM told 24 correlated angles closed 3-9 cm from the corner even
+    when they were exact (docs/reproduction.md, Issue 21 section 11); the oracle, told the corner's
+    position, aims.  The right arm is the gripper's arm (robot.GRIPPER_NAME)."""
+    plan = np.asarray(plan, np.float64)
+    if space == "joints":
+        return plan
+    half = NUM_JOINTS // 2                  # the right arm's joints lead each 12 (robot.JOINT_NAMES)
+    return np.concatenate([forward("r", plan[k * NUM_JOINTS:k * NUM_JOINTS + half])["tip"] for k in (0, 1)])
 
 
 def motion_targets(data: str, names: list[str], ahead: int, target: str = "next",
