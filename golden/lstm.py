@@ -63,6 +63,16 @@ def hold_rows(rows: np.ndarray, k: int) -> np.ndarray:
     return np.stack([hold(r) for r in np.asarray(rows, np.float32)]) if len(rows) else np.asarray(rows, np.float32)
 
 
+def relative_rows(rows: np.ndarray, n_features: int, n_joints: int) -> np.ndarray:
+    """x (..., D) = [features, joints, gripper] with the joints measured from the origin
+    features[0:n_joints] ("relative_joints").  Why: with the plan read-out's grasp pose as origin,
+    the grasp is the same point, 0, in every scene, and the LSTM's approach needs no map from the
+    plan to a pose (train lstm --relative-joints).  Written once for training and the runtime."""
+    out = np.array(rows, dtype=np.float32, copy=True)
+    out[..., n_features:n_features + n_joints] -= out[..., :n_joints]
+    return out
+
+
 class LstmRuntime:
     def __init__(self, arrays: dict, where: str = "lstm.npz"):
         try:
@@ -100,6 +110,13 @@ class LstmRuntime:
             raise LstmFileError(f"{where}: policy_json feature_hold {k} without a feature projection "
                                 f"(the hold acts on feature_proj_w's outputs)")
         self.hold = FeatureHold(k)
+        rel = self.info.get("relative_joints", False)
+        if not isinstance(rel, bool):
+            raise LstmFileError(f"{where}: policy_json relative_joints {rel!r}: expected true or false")
+        if rel and int(self.info["features"]) < int(self.info["joints"]):
+            raise LstmFileError(f"{where}: policy_json relative_joints with {self.info['features']} features: "
+                                f"the origin is features[0:{self.info['joints']}]")
+        self.relative = rel
         head = [k for k in ("out_mean", "out_std", "out_residual") if k in arrays]
         if head and len(head) != 3:
             missing = [k for k in ("out_mean", "out_std", "out_residual") if k not in arrays]
@@ -184,8 +201,14 @@ class LstmRuntime:
     def step(self, x: np.ndarray) -> np.ndarray:
         """Visuo-motor vector x_t (D,) in physical units -> prediction of x_{t+1} (D,)."""
         x = np.asarray(x, np.float32)
-        y = self.step_normalized((x - self.mean) / self.std)
+        nf, nj = int(self.info["features"]), int(self.info["joints"])
+        xin = relative_rows(x, nf, nj) if self.relative else x
+        y = self.step_normalized((xin - self.mean) / self.std)
         if self.head is None:
-            return (y * self.std + self.mean).astype(np.float32)
-        out_mean, out_std, residual = self.head
-        return (residual * x + y * out_std + out_mean).astype(np.float32)
+            out = (y * self.std + self.mean).astype(np.float32)
+        else:
+            out_mean, out_std, residual = self.head
+            out = (residual * xin + y * out_std + out_mean).astype(np.float32)
+        if self.relative:                      # back to joint angles: the origin of this step
+            out[nf:nf + nj] += x[:nj]
+        return out

@@ -122,6 +122,52 @@ def test_residual_head_torch_and_golden_agree_and_survive_the_files(tmp_path):
         LstmRuntime(bad)
 
 
+@pytest.mark.parametrize("residual", [False, True])
+def test_relative_joints_torch_and_golden_agree(residual):
+    """relative_joints: golden feeds the LSTM the joints minus the origin features[0:12] and adds the origin
+    back to its joint prediction; torch, run on the relative sequence (training's view), predicts the same."""
+    from golden.lstm import relative_rows
+    torch.manual_seed(0)
+    rng = np.random.default_rng(2)
+    nf = 24
+    seqs = [np.cumsum(rng.normal(size=(40, nf + 13)), axis=0).astype(np.float32) for _ in range(3)]
+    for x in seqs:
+        x[:, :nf] = x[0, :nf]               # the held plan: one origin per episode
+    rel = [relative_rows(x, nf, 12) for x in seqs]
+    assert np.allclose(rel[0][:, nf:nf + 12], seqs[0][:, nf:nf + 12] - seqs[0][:, :12])
+    assert np.array_equal(rel[0][:, :nf], seqs[0][:, :nf]) and np.array_equal(rel[0][:, -1], seqs[0][:, -1])
+    norm = Normalizer.fit(rel, (joint_slice(nf),), residual=joint_slice(nf) if residual else None)
+    model = MotionLSTM(nf + 13, 16, 2).set_head(norm)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.uniform_(-0.3, 0.3)
+    enc = {"affine_scale": np.ones(nf, np.float32), "affine_shift": np.zeros(nf, np.float32), "height": 23,
+           "width": 21, "hash": "x", "variant": "pb",
+           "projection": {"weight": np.eye(nf, dtype=np.float32), "bias": np.zeros(nf, np.float32), "hold": 1,
+                          "relative_joints": True, "source": "test"}}
+    dims = {"features": nf, "joints": 12, "gripper": 1, "hidden": 16, "layers": 2}
+    arrays = policy_arrays(model, norm, enc, dims)
+    info = json.loads(str(arrays["policy_json"]))
+    assert info["relative_joints"] is True
+    rt = LstmRuntime(arrays)
+    state = model.zero_state(1)
+    js = joint_slice(nf)
+    for t in range(15):
+        with torch.no_grad():
+            z, state = model.step(torch.from_numpy(norm.encode(rel[0][t]))[None], state)
+        expect = norm.decode(z[0].numpy())
+        got = rt.step(seqs[0][t])
+        assert np.allclose(got[js] - seqs[0][t][:12], expect[js], rtol=1e-5, atol=1e-3), t
+        assert np.allclose(got[:nf], expect[:nf], rtol=1e-5, atol=1e-3)
+    plain = LstmRuntime(policy_arrays(model, norm, {k: v for k, v in enc.items() if k != "projection"}, dims))
+    assert not plain.relative
+    with pytest.raises(LstmFileError, match="relative_joints 1"):
+        LstmRuntime({**arrays, "policy_json": np.array(json.dumps({**info, "relative_joints": 1}))})
+    small = {**info, "features": 5, "relative_joints": True}
+    with pytest.raises(LstmFileError, match="relative_joints with 5 features"):
+        LstmRuntime({**arrays, "policy_json": np.array(json.dumps(small))})
+
+
 def test_first_step_normalization_keeps_the_scale_of_dims_constant_at_t0():
     rng = np.random.default_rng(0)
     seqs = []
@@ -611,6 +657,62 @@ def test_plan_head_in_task_space_trains_on_the_recorded_fingertips(rec_demos, tm
                  "--plan-space", "task", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "needs --plan-head" in err and len(err.strip().splitlines()) == 1 and not bad.exists(), err
+
+
+def test_relative_joints_trains_from_the_plan_and_every_runtime_returns_angles(rec_demos, tmp_path, capsys):
+    """train lstm --plan-head --feature-hold 1 --plan-teacher --relative-joints: the training sequences' joints
+    are measured from each episode's recorded grasp pose, the policy file says so, the runtimes give joint
+    angles back (the first prediction near the recorded start, as a trained LSTM's is), an ensemble keeps it,
+    and the uses it cannot serve are one line, nothing written."""
+    from pbdcae_gen.motion.train import load_sequences
+    from pbdcae_gen.runtime.policy import Policy
+    enc = tmp_path / "enc"
+    train(TrainSettings(data=str(rec_demos), output=str(enc), variant="pb", preset="tiny", epochs=1, batch_size=8,
+                        frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
+    base = ["train", "lstm", "--encoder", str(enc), "--data", str(rec_demos), "--epochs", "3", "--batch-size", "2",
+            "--quiet", "--plan-head", "--feature-hold", "1", "--plan-teacher"]
+    for seed in (0, 1):
+        assert main(base + ["-o", str(tmp_path / f"rel{seed}"), "--relative-joints", "--seed", str(seed)]) == 0
+    run = open_lstm_run(str(tmp_path / "rel0"))
+    assert run.payload["encoder"]["projection"]["relative_joints"] is True
+    assert json.loads(str(run.host_arrays()["policy_json"]))["relative_joints"] is True
+    _, _, split = load_sequences(str(enc), str(rec_demos), False, False, True, 0.1, 1, True, "joints", True)
+    with DemoFile(str(rec_demos)) as d:
+        for n, x in split["train"]:
+            plan = episode_plan(d.joints[n], d.gripper[n])
+            if plan is not None:
+                assert np.allclose(x[:, 24:36], np.asarray(d.joints[n], np.float32) - plan[:12].astype(np.float32),
+                                   atol=1e-4)
+        name = d.names("val")[0]
+        frames, joints = d.frames(name, slice(0, 3)), np.asarray(d.joints[name][:3], np.float32)
+    assert main(["train", "ensemble", str(tmp_path / "rel0"), str(tmp_path / "rel1"), "-o", str(tmp_path / "ens"),
+                 "--quiet"]) == 0
+    for where in ("rel0", "ens"):
+        for backend in ("golden", "cpu"):
+            pol = Policy.from_run(str(tmp_path / where), backend)
+            assert pol.loop.lstm.relative
+            pol.reset()
+            cmd, _ = pol.step(np.asarray(frames[0]), joints[0], 0.0)
+            assert np.all(np.isfinite(cmd)) and cmd.shape == (12,)
+            # an angle near the start pose (the origin added back), not a pose near the plan's frame
+            assert np.sqrt(np.mean((cmd - joints[0]) ** 2)) < np.sqrt(np.mean((cmd - joints[0] + pol.last_input[:12]) ** 2))
+    capsys.readouterr()
+    for extra, word in ((["--feature-hold", "2", "--relative-joints"], "feature_hold 1"),
+                        (["--relative-joints", "--plan-space", "task"], "plan_space joints")):
+        out = tmp_path / f"bad{extra[1]}"
+        assert main(base + ["-o", str(out)] + extra) == 2
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
+    assert main(base + ["-o", str(tmp_path / "plain")]) == 0
+    assert main(["train", "ensemble", str(tmp_path / "rel0"), str(tmp_path / "plain"), "-o", str(tmp_path / "ens3"),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "relative_joints" in err and not (tmp_path / "ens3").exists(), err
+    dag = tmp_path / "dag"
+    assert main(["train", "dagger", "--policy", str(tmp_path / "rel0"), "--data", str(rec_demos), "-o", str(dag),
+                 "--rounds", "1", "--episodes", "1", "--steps", "4", "--epochs", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "relative_joints" in err and len(err.strip().splitlines()) == 1 and not dag.exists(), err
 
 
 def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence(rec_demos, tmp_path, capsys):

@@ -129,6 +129,9 @@ def register(groups: dict) -> None:
     p.add_argument("--plan-space", choices=PLAN_SPACES, default="joints",
                    help="with --plan-head: the plan's coordinates, the 24 joints or 'task': where they put the "
                         "right fingertip at the grasp and at the release (6, the robot's forward kinematics)")
+    p.add_argument("--relative-joints", action="store_true",
+                   help="with --plan-head --feature-hold 1: the LSTM's joints, in and out, are measured from the plan "
+                        "read-out's grasp pose, so that every scene's grasp is at 0 (golden/lstm.py relative_rows)")
     p.add_argument("--feature-hold", type=count(0, 100000), default=0,
                    help="the LSTM sees the mean of the episode's first K (projected) feature vectors, held from "
                         "step K on (0: every step's own)")

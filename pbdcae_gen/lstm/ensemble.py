@@ -86,8 +86,11 @@ def merge_runs(runs: list[str], output: str, force: bool = False) -> dict:
                                                                               torch.as_tensor(p0["weight"]))
                                                                   and torch.equal(torch.as_tensor(p["bias"]),
                                                                                   torch.as_tensor(p0["bias"]))
-                                                                  and p.get("hold", 0) == p0.get("hold", 0))):
-            raise PbdcaeError(f"{r}: its feature projection (`feature_head`, `plan_head`, `feature_hold`) differs "
+                                                                  and p.get("hold", 0) == p0.get("hold", 0)
+                                                                  and bool(p.get("relative_joints"))
+                                                                  == bool(p0.get("relative_joints")))):
+            raise PbdcaeError(f"{r}: its feature projection (`feature_head`, `plan_head`, `feature_hold`, "
+                              f"`relative_joints`) differs "
                               f"from {runs[0]}'s")
         if pay["dims"] != pay0["dims"]:
             raise PbdcaeError(f"{r}: dims {pay['dims']} differ from {runs[0]}'s {pay0['dims']}")

@@ -37,6 +37,8 @@ def policy_arrays(lstm_model, norm, encoder: dict, dims: dict) -> dict:
                 "feature_projection": "features = feature_proj_w f + feature_proj_b of the encoder's features f",
                 "feature_hold": int(proj.get("hold", 0)), "projection_source": str(proj.get("source", ""))}
                if proj is not None else {}),
+            **({"relative_joints": True, "joint_origin": "features[0:joints] (the plan's grasp pose)"}
+               if proj is not None and proj.get("relative_joints") else {}),
             "normalization": "z = (x - norm_mean) / norm_std, x = [features, joints (deg), gripper]",
             "output": ("x_next = out_residual * x + y * out_std + out_mean" if norm.is_residual
                        else "x_next = y * norm_std + norm_mean")}

@@ -135,7 +135,10 @@ def _run_dagger(s: DaggerSettings) -> dict:
     # The start policy and the data are checked before anything is written: a wrong kind of run
     # (a DCAE run, say) left a dagger.json behind.
     _make_policy(s.policy, s)
-    _motion_recipe_of(s.policy)
+    if _motion_recipe_of(s.policy).get("relative_joints"):
+        # the visits are recorded in joint angles; their relabelling in the plan's frame is not built
+        raise PbdcaeError(f"{s.policy}: trained with `relative_joints`; DAgger rounds take LSTMs whose joints "
+                          f"are angles (train lstm without --relative-joints)")
     with open_demos(s.data):
         pass
     if os.path.exists(state_path):
@@ -217,7 +220,7 @@ def _run_dagger(s: DaggerSettings) -> dict:
 # different recipe than was asked.
 INHERITED = ("head", "feature_norm", "event_weight", "event_window", "joint_norm", "feature_weight", "gripper_weight",
              "gripper_lead", "binary_gripper", "feature_head", "plan_head", "plan_ridge", "feature_hold",
-             "plan_teacher", "plan_space")
+             "plan_teacher", "plan_space", "relative_joints")
 
 
 def _read_state(path: str) -> dict:

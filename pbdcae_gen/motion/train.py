@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from golden.lstm import hold_rows
+from golden.lstm import hold_rows, relative_rows
 
 from ..lstm.checkpoint import load_lstm, save_lstm
 from ..lstm.model import MotionLSTM, Normalizer, chrono_init_
@@ -58,7 +58,7 @@ RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "al
                      "dagger_weight", "dagger_gripper_weight", "head", "feature_norm", "event_weight",
                      "event_window", "feature_weight", "gripper_weight", "gripper_lead",
                      "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
-                     "feature_hold", "plan_teacher", "plan_space")
+                     "feature_hold", "plan_teacher", "plan_space", "relative_joints")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm.model.Normalizer)
 HEADS = ("absolute", "residual")      # the output head (lstm/model.py)
@@ -100,6 +100,7 @@ class LstmSettings(RunSettings):
     plan_teacher: bool = False       # ... trained on the recording's own plan, the read-out only at run time
     plan_space: str = "joints"       # ... the plan's coordinates: "joints" (24) or "task" (fingertip, 6)
     feature_hold: int = 0            # ... the mean of the first K projected feature vectors, held (golden.lstm.FeatureHold)
+    relative_joints: bool = False    # ... the joints measured from the plan's grasp pose, in and out (golden.lstm.relative_rows)
 
 
 def oracle_encoder_record(height: int, width: int) -> dict:
@@ -187,7 +188,7 @@ def feature_projection(encoder_run: str, model) -> dict:
 
 def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False,
                    plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0, plan_teacher: bool = False,
-                   plan_space: str = "joints"):
+                   plan_space: str = "joints", relative_joints: bool = False):
     """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
     encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py).
     feature_head: True, or a record's projection (its "hold" included): the features projected
@@ -198,13 +199,19 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     the read-out the policy runs on: trained on the read-out, whose error on the training episodes
     is as large as anywhere, the LSTM learns to trust the plan only in part (the closed loop
     closed 6-12 cm from the corner, docs/reproduction.md Issue 21 section 9).  plan_space: the plan's
-    coordinates, joints or the fingertip (vision.motion_head.plan_in_space)."""
+    coordinates, joints or the fingertip (vision.motion_head.plan_in_space).  relative_joints (or a
+    projection record's "relative_joints"): the sequences' joints are measured from the plan's grasp
+    pose, features[0:12] (golden.lstm.relative_rows); it needs the joint plan held from frame 0
+    (plan_head, plan_space joints, hold 1), so that the origin is one pose for the whole episode."""
     if plan_teacher and not plan_head:
         raise PbdcaeError("plan_teacher True: needs `plan_head` (it replaces the plan read-out in training)")
     if plan_space not in PLAN_SPACES:
         raise PbdcaeError(f"plan_space {plan_space!r}: expected one of {', '.join(PLAN_SPACES)}")
     if plan_space != "joints" and not plan_head:
         raise PbdcaeError(f"plan_space {plan_space!r}: needs `plan_head` (the coordinates of its read-out)")
+    if relative_joints and not (plan_head and plan_space == "joints" and hold == 1):
+        raise PbdcaeError("relative_joints True: needs `plan_head` with plan_space joints and feature_hold 1 (the "
+                          "origin is the grasp pose read out from frame 0, one pose for the whole episode)")
     if hold < 0:
         raise PbdcaeError(f"feature_hold {hold}: expected >= 0 frames (0: no hold)")
     if feature_head is True and plan_head:
@@ -232,7 +239,8 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         elif plan_head:
             with DemoFile(data) as demos:
                 proj = plan_projection(feats, demos, demos.names("train"), hold, plan_ridge, plan_space)
-            proj = {**proj, "weight": torch.from_numpy(proj["weight"]), "bias": torch.from_numpy(proj["bias"])}
+            proj = {**proj, "weight": torch.from_numpy(proj["weight"]), "bias": torch.from_numpy(proj["bias"]),
+                    **({"relative_joints": True} if relative_joints else {})}
         elif hold:
             e = model.cfg.feature_size
             proj = {"weight": torch.eye(e), "bias": torch.zeros(e), "hold": int(hold),
@@ -250,6 +258,9 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         with DemoFile(data) as demos:
             split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
                      for s in ("train", "val")}
+        if proj is not None and proj.get("relative_joints"):
+            nfp = int(np.asarray(proj["weight"]).shape[0])
+            split = {k: [(n, relative_rows(x, nfp, NUM_JOINTS)) for n, x in v] for k, v in split.items()}
         record, nf = encoder_record(encoder_run, model, meta), model.cfg.feature_size
         if proj is not None:
             record["projection"], nf = proj, int(np.asarray(proj["weight"]).shape[0])
@@ -318,7 +329,7 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     settings = asdict(s)
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
     encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head, s.plan_head, s.plan_ridge,
-                                        s.feature_hold, s.plan_teacher, s.plan_space)
+                                        s.feature_hold, s.plan_teacher, s.plan_space, s.relative_joints)
     if s.gripper_lead < 0:
         raise PbdcaeError(f"gripper_lead {s.gripper_lead}: expected >= 0 steps")
     train_seqs = [lead_closings(x, s.gripper_lead) for _, x in split["train"]]
