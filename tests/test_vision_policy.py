@@ -617,6 +617,30 @@ def test_task_space_plan_is_the_fingertip_at_the_grasp_and_the_release():
         episode_plan(j, g, "cartesian")
 
 
+def test_step_plans_teach_the_miss_until_it_is_reopened():
+    """--teacher-misses: before a missed grasp is reopened the teacher's grasp is the miss; from the reopening on,
+    and in episodes without a miss, it is episode_plan's; the release part is always the held grasp's release."""
+    from pbdcae_gen.vision.motion_head import step_plans
+    j = np.arange(40 * 12, dtype=np.float64).reshape(40, 12)
+    g = np.zeros(40)
+    g[5:7] = 1            # a miss, reopened at 7
+    g[10:11] = 1          # a second miss, reopened at 11
+    g[15:30] = 1          # the grasp that held, released at 30
+    p = step_plans(j, g)
+    plan = episode_plan(j, g)
+    assert p.shape == (40, 24)
+    assert np.array_equal(p[:7, :12], np.broadcast_to(j[5], (7, 12)))
+    assert np.array_equal(p[7:11, :12], np.broadcast_to(j[10], (4, 12)))
+    assert np.array_equal(p[11:, :12], np.broadcast_to(plan[:12], (29, 12)))
+    assert np.array_equal(p[:, 12:], np.broadcast_to(plan[12:], (40, 12)))
+    clean = np.zeros(40)
+    clean[15:30] = 1
+    assert np.array_equal(step_plans(j, clean), np.broadcast_to(episode_plan(j, clean), (40, 24)))
+    task = step_plans(j, g, "task")
+    assert task.shape == (40, 6) and not np.allclose(task[0], task[-1]) and np.allclose(task[11], task[-1])
+    assert step_plans(j, np.zeros(40)) is None
+
+
 def test_plan_head_in_task_space_trains_on_the_recorded_fingertips(rec_demos, tmp_path, capsys):
     """train lstm --plan-head --plan-space task --plan-teacher: six features, the training episodes' own
     fingertip plan at every step, validation the read-out; recorded in run.json; the policy runs on
@@ -685,6 +709,17 @@ def test_relative_joints_trains_from_the_plan_and_every_runtime_returns_angles(r
                                    atol=1e-4)
         name = d.names("val")[0]
         frames, joints = d.frames(name, slice(0, 3)), np.asarray(d.joints[name][:3], np.float32)
+        # --teacher-misses: the episodes with a miss are taught the miss first
+        from pbdcae_gen.vision.motion_head import step_plans
+        _, _, misses = load_sequences(str(enc), str(rec_demos), False, False, True, 0.1, 1, True, "joints", False, True)
+        for n, x in misses["train"]:
+            plans = step_plans(d.joints[n], d.gripper[n])
+            if plans is not None:
+                assert np.array_equal(x[:, :24], plans.astype(np.float32))
+        # the fixture's recoveries (rate 0.5) are taught their miss first
+        recovered = [n for n in d.names() if d.attrs(n)["recovery"]]
+        assert recovered and all(not np.allclose(step_plans(d.joints[n], d.gripper[n])[0],
+                                                 episode_plan(d.joints[n], d.gripper[n])) for n in recovered)
     assert main(["train", "ensemble", str(tmp_path / "rel0"), str(tmp_path / "rel1"), "-o", str(tmp_path / "ens"),
                  "--quiet"]) == 0
     for where in ("rel0", "ens"):
@@ -703,6 +738,10 @@ def test_relative_joints_trains_from_the_plan_and_every_runtime_returns_angles(r
         assert main(base + ["-o", str(out)] + extra) == 2
         err = capsys.readouterr().err
         assert word in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
+    out = tmp_path / "bad-misses"
+    assert main([a for a in base if a != "--plan-teacher"] + ["-o", str(out), "--teacher-misses"]) == 2
+    err = capsys.readouterr().err
+    assert "needs --plan-teacher" in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
     assert main(base + ["-o", str(tmp_path / "plain")]) == 0
     assert main(["train", "ensemble", str(tmp_path / "rel0"), str(tmp_path / "plain"), "-o", str(tmp_path / "ens3"),
                  "--quiet"]) == 2

@@ -38,7 +38,7 @@ from ..lstm.checkpoint import load_lstm, save_lstm
 from ..lstm.model import MotionLSTM, Normalizer, chrono_init_
 from ..synth import oracle
 from ..vision.checkpoint import load_checkpoint, model_hash, resolve_model_path
-from ..vision.motion_head import PLAN_SPACES, episode_plan
+from ..vision.motion_head import PLAN_SPACES, episode_plan, step_plans
 from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
@@ -58,7 +58,7 @@ RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "al
                      "dagger_weight", "dagger_gripper_weight", "head", "feature_norm", "event_weight",
                      "event_window", "feature_weight", "gripper_weight", "gripper_lead",
                      "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
-                     "feature_hold", "plan_teacher", "plan_space", "relative_joints")
+                     "feature_hold", "plan_teacher", "plan_space", "relative_joints", "teacher_misses")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm.model.Normalizer)
 HEADS = ("absolute", "residual")      # the output head (lstm/model.py)
@@ -101,6 +101,7 @@ class LstmSettings(RunSettings):
     plan_space: str = "joints"       # ... the plan's coordinates: "joints" (24) or "task" (fingertip, 6)
     feature_hold: int = 0            # ... the mean of the first K projected feature vectors, held (golden.lstm.FeatureHold)
     relative_joints: bool = False    # ... the joints measured from the plan's grasp pose, in and out (golden.lstm.relative_rows)
+    teacher_misses: bool = False     # ... the teacher's grasp is a missed grasp until it is reopened (motion_head.step_plans)
 
 
 def oracle_encoder_record(height: int, width: int) -> dict:
@@ -188,7 +189,7 @@ def feature_projection(encoder_run: str, model) -> dict:
 
 def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False,
                    plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0, plan_teacher: bool = False,
-                   plan_space: str = "joints", relative_joints: bool = False):
+                   plan_space: str = "joints", relative_joints: bool = False, teacher_misses: bool = False):
     """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
     encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py).
     feature_head: True, or a record's projection (its "hold" included): the features projected
@@ -209,6 +210,8 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         raise PbdcaeError(f"plan_space {plan_space!r}: expected one of {', '.join(PLAN_SPACES)}")
     if plan_space != "joints" and not plan_head:
         raise PbdcaeError(f"plan_space {plan_space!r}: needs `plan_head` (the coordinates of its read-out)")
+    if teacher_misses and not plan_teacher:
+        raise PbdcaeError("teacher_misses True: needs `plan_teacher` (it changes the teacher's plan)")
     if relative_joints and not (plan_head and plan_space == "joints" and hold == 1):
         raise PbdcaeError("relative_joints True: needs `plan_head` with plan_space joints and feature_hold 1 (the "
                           "origin is the grasp pose read out from frame 0, one pose for the whole episode)")
@@ -252,6 +255,11 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         if plan_teacher:
             with DemoFile(data) as demos:
                 for n in demos.names("train"):
+                    if teacher_misses:
+                        plans = step_plans(demos.joints[n], demos.gripper[n], plan_space)
+                        if plans is not None:
+                            feats[n] = plans.astype(np.float32)
+                        continue
                     plan = episode_plan(demos.joints[n], demos.gripper[n], plan_space)
                     if plan is not None:        # no grasp and release recorded: the read-out stays
                         feats[n] = np.broadcast_to(plan.astype(np.float32), feats[n].shape).copy()
@@ -329,7 +337,8 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     settings = asdict(s)
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
     encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head, s.plan_head, s.plan_ridge,
-                                        s.feature_hold, s.plan_teacher, s.plan_space, s.relative_joints)
+                                        s.feature_hold, s.plan_teacher, s.plan_space, s.relative_joints,
+                                        s.teacher_misses)
     if s.gripper_lead < 0:
         raise PbdcaeError(f"gripper_lead {s.gripper_lead}: expected >= 0 steps")
     train_seqs = [lead_closings(x, s.gripper_lead) for _, x in split["train"]]
