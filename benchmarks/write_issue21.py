@@ -80,7 +80,20 @@ VARIANTS = {
     "pb-plan-encoder-s1": "the same, seed 1",
     "pb-plan-encoder-ensemble2": "train ensemble of pb-plan-encoder-s0 and -s1",
     "pb-plan-encoder-s2": "the same as pb-plan-encoder-s0, seed 2",
-    "pb-plan-encoder-ensemble3": "train ensemble of pb-plan-encoder-s0, -s1 and -s2 (models/pb-vision)",
+    "pb-plan-encoder-ensemble3": "train ensemble of pb-plan-encoder-s0, -s1 and -s2 (models/pb-vision until session 8)",
+    "pb-plan-encoder-s3": "the same as pb-plan-encoder-s0, seed 3 (session 8)",
+    "pb-plan-encoder-s4": "the same as pb-plan-encoder-s0, seed 4 (session 8)",
+    "pb-plan-encoder-ensemble5": "train ensemble of pb-plan-encoder-s0 to -s4, all five (session 8)",
+    "pb-plan-encoder-select": "train ensemble --select of pb-plan-encoder-s0 to -s4 by validation rollouts "
+                              "(50 scenes of seed 100; session 8)",
+    "pb-plan-task-s0": "pb-plan-encoder-s0 with --plan-space task (the fingertip at the grasp and the release; session 8)",
+    "pb-plan-relative-s0": "pb-plan-encoder-s0 with --relative-joints (joints from the read-out's grasp pose; session 8)",
+    "pb-plan-residual-s0": "pb-plan-encoder-s0 with --head residual (session 8)",
+    "pb-plan-relative-residual-s0": "pb-plan-encoder-s0 with --relative-joints --head residual (session 8)",
+    "pb-plan-misses-s0": "pb-plan-encoder-s0 with --teacher-misses (the miss taught until it is reopened; session 8)",
+    "pb-plan-misses-s1": "the same, seed 1",
+    "pb-plan-misses-s2": "the same, seed 2",
+    "pb-plan-misses-ensemble3": "train ensemble of pb-plan-misses-s0, -s1 and -s2, all three (models/pb-vision from session 8)",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {
@@ -107,6 +120,9 @@ DIAGNOSTICS = {
     "plan_given_p1_s0": "pb-plan-encoder-s0's closed loop given the operator's own plan of each scene in place of its "
                         "read-out (the operator's hidden state; benchmarks/issue21/plan_given_rollout.py)",
     "plan_given_p1_ens2": "the same for pb-plan-encoder-ensemble2",
+    "plan_given_task_s0": "the same for pb-plan-task-s0 (its plan in task space; session 8)",
+    "plan_given_relative_s0": "the same for pb-plan-relative-s0 (session 8)",
+    "plan_given_misses_s0": "the same for pb-plan-misses-s0 (session 8)",
 }
 # ensembles/<name>.json: benchmarks/issue21/ensemble.py's closed loop of the members' mean (the
 # same mean `train ensemble` builds into one LSTM), with the members' own rollouts beside it
@@ -124,7 +140,8 @@ RUN_KEYS = ("data", "epochs", "batch_size", "lr", "lr_schedule", "lr_min", "fram
             "aux_weight", "aux_ahead", "foreground_weight", "encoder", "head", "feature_norm", "event_weight",
             "event_window", "variant", "preset", "gripper_weight", "gripper_lead",
             "feature_weight", "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
-            "feature_hold", "plan_teacher", "aux_target", "aux_frames", "dense_only", "seed")
+            "feature_hold", "plan_teacher", "plan_space", "relative_joints", "teacher_misses", "aux_target",
+            "aux_frames", "dense_only", "seed")
 
 
 def _read(path):

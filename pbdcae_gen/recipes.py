@@ -117,9 +117,10 @@ def _beyond(variants, scale: dict) -> list[Step]:
 # scenes, train ensemble --select 4: 45/50 and 49/50 on two test scene sets, section 8); the image
 # policies' LSTMs see the plan read-out of the first frame(s), taught with the recorded plans
 # (section 9: --plan-head --feature-hold 10 --plan-teacher 6 and 6/50, merged 6/50; the motion
-# head, --feature-head, 2 and 4/50, merged 0/50)
+# head, --feature-head, 2 and 4/50, merged 0/50); the teacher's grasp is a miss until it is
+# reopened (section 11: --teacher-misses, seed 0 33/50 against 11/50 without)
 VISION_MOTION = "--feature-norm first --event-weight 4"
-VISION_INPUT = "--plan-head --feature-hold 1 --plan-teacher"
+VISION_INPUT = "--plan-head --feature-hold 1 --plan-teacher --teacher-misses"
 
 
 def _ensemble(name: str, train: str, folder: str, scale: dict, backend: str) -> list[Step]:

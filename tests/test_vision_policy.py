@@ -479,6 +479,8 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     run = open_lstm_run(str(out / "runs" / "pb-lstm"))
     assert run.encoder_path.endswith("pb-plan/model.pt") and "projection" in run.payload["encoder"]
     assert json.loads((out / "runs" / "pb-dense" / "run.json").read_text())["dense_only"] is True
+    pb_member = json.loads((out / "runs" / "pb-lstm-s0" / "run.json").read_text())
+    assert pb_member["plan_teacher"] is True and pb_member["teacher_misses"] is True and pb_member["feature_hold"] == 1
     plan_run = json.loads((out / "runs" / "pb-plan" / "run.json").read_text())
     assert plan_run["init_from"].endswith("pb-dense") and (plan_run["aux_target"], plan_run["aux_frames"]) == ("plan", 1)
     for k in range(3):                  # the ci scale's ensembles: 2 of 3 seeds kept by validation rollouts
