@@ -93,6 +93,7 @@ VARIANTS = {
     "pb-plan-misses-s0": "pb-plan-encoder-s0 with --teacher-misses (the miss taught until it is reopened; session 8)",
     "pb-plan-misses-s1": "the same, seed 1",
     "pb-plan-misses-s2": "the same, seed 2",
+    "pb-plan-misses-ensemble2": "train ensemble of pb-plan-misses-s0 and -s1",
     "pb-plan-misses-ensemble3": "train ensemble of pb-plan-misses-s0, -s1 and -s2, all three (models/pb-vision from session 8)",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
