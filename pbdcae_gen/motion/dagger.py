@@ -138,7 +138,7 @@ def _run_dagger(s: DaggerSettings) -> dict:
     if _motion_recipe_of(s.policy).get("relative_joints"):
         # the visits are recorded in joint angles; their relabelling in the plan's frame is not built
         raise PbdcaeError(f"{s.policy}: trained with `relative_joints`; DAgger rounds take LSTMs whose joints "
-                          f"are angles (train lstm without --relative-joints)")
+                          f"are angles (train the LSTM with `relative_joints` off)")
     with open_demos(s.data):
         pass
     if os.path.exists(state_path):
