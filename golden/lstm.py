@@ -65,9 +65,9 @@ def hold_rows(rows: np.ndarray, k: int) -> np.ndarray:
 
 def relative_rows(rows: np.ndarray, n_features: int, n_joints: int) -> np.ndarray:
     """x (..., D) = [features, joints, gripper] with the joints measured from the origin
-    features[0:n_joints] ("relative_joints").  Why: with the plan read-out's grasp pose as origin,
-    the grasp is the same point, 0, in every scene, and the LSTM's approach needs no map from the
-    plan to a pose (train lstm --relative-joints).  Written once for training and the runtime."""
+    features[0:n_joints] ("relative_joints"): with the plan read-out's grasp pose as origin the
+    grasp is 0 in every scene (train lstm --relative-joints).  Written once for training and the
+    runtime."""
     out = np.array(rows, dtype=np.float32, copy=True)
     out[..., n_features:n_features + n_joints] -= out[..., :n_joints]
     return out

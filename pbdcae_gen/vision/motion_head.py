@@ -75,10 +75,8 @@ def step_plans(joints: np.ndarray, gripper: np.ndarray, space: str = "joints") -
 
 def plan_in_space(plan: np.ndarray, space: str) -> np.ndarray:
     """A joint plan (24,) in `space`: unchanged for "joints"; for "task" the right fingertip at the
-    grasp and at the release (6,).  Why task space: the joints of a pose are a nonlinear function of
-    where the corner lies, and an LSTM told 24 correlated angles closed 3-9 cm from the corner even
-    when they were exact (docs/reproduction.md, Issue 21 section 11); the oracle, told the corner's
-    position, aims.  The right arm is the gripper's arm (robot.GRIPPER_NAME)."""
+    grasp and at the release (6,) (`train lstm --plan-space task`; measured no better than joints,
+    docs/reproduction.md Issue 21 section 11).  The right arm is the gripper's arm (robot.GRIPPER_NAME)."""
     plan = np.asarray(plan, np.float64)
     if space == "joints":
         return plan
