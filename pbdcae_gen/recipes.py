@@ -150,29 +150,26 @@ def _vision(variants, scale: dict) -> list[Step]:
         steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/many.h5 -o {d}/runs/" + v
                           + " --aux-weight {aux_weight} --epochs {vis_epochs} --frames-per-epoch {vis_frames}",
                           f"runs/{v}/model.pt", resumable=True))
-        encoder = v
-        if v == "pb":        # the dense layers for the motion head alone (motion/dense_tune.py; binary encoders)
-            encoder = "pb-dense"
-            steps.append(Step("dcae-pb-dense", "train dcae --variant pb --preset {preset} --data {d}/short.h5 "
-                              "-o {d}/runs/pb-dense --init-from {d}/runs/pb --aux-weight 1 --dense-only "
-                              "--epochs {dense_epochs} --batch-size 256 --frames-per-epoch {dense_frames} "
-                              "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
-                              "runs/pb-dense/model.pt", resumable=True))
-            # then taught the plan from each short demonstration's first frame, the one the LSTM's
-            # read-out sees (--feature-hold 1): frame-0 plan read-out 2.15 -> 1.61 cm (section 10)
-            encoder = "pb-plan"
-            steps.append(Step("dcae-pb-plan", "train dcae --variant pb --preset {preset} --data {d}/short.h5 "
-                              "-o {d}/runs/pb-plan --init-from {d}/runs/pb-dense --aux-weight 1 --dense-only "
-                              "--aux-target plan --aux-frames 1 --epochs {plan_epochs} --batch-size 64 "
-                              "--lr-schedule cosine --lr-min 0 --threads {threads} --quiet",
-                              "runs/pb-plan/model.pt", resumable=True))
-        steps += _ensemble(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{encoder} --data {{d}}/many.h5 "
+        # the dense layers for the motion head alone (motion/dense_tune.py: the convolutions frozen,
+        # their outputs cached), then taught the plan from each short demonstration's first frame, the
+        # one the LSTM's read-out sees (--feature-hold 1): pb frame-0 plan read-out 2.15 -> 1.61 cm (section 10)
+        steps.append(Step(f"dcae-{v}-dense", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/short.h5 "
+                          f"-o {{d}}/runs/{v}-dense --init-from {{d}}/runs/{v} --aux-weight 1 --dense-only "
+                          "--epochs {dense_epochs} --batch-size 256 --frames-per-epoch {dense_frames} "
+                          "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
+                          f"runs/{v}-dense/model.pt", resumable=True))
+        steps.append(Step(f"dcae-{v}-plan", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/short.h5 "
+                          f"-o {{d}}/runs/{v}-plan --init-from {{d}}/runs/{v}-dense --aux-weight 1 --dense-only "
+                          "--aux-target plan --aux-frames 1 --epochs {plan_epochs} --batch-size 64 "
+                          "--lr-schedule cosine --lr-min 0 --threads {threads} --quiet",
+                          f"runs/{v}-plan/model.pt", resumable=True))
+        steps += _ensemble(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{v}-plan --data {{d}}/many.h5 "
                            f"--epochs {{many_lstm_epochs}} --batch-size {{many_lstm_batch}} --val-every 5 "
                            f"{VISION_MOTION} {VISION_INPUT}", f"runs/{v}-lstm", scale, _backend(v))
     steps += _tests(variants, "runs/{v}-lstm", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}",
                     VISION_MOTION, scale)
-    steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}" for v in variants)
-                      + (" {d}/runs/pb-dense {d}/runs/pb-plan" if "pb" in variants else "")
+    steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}{stage}" for v in variants
+                                                             for stage in ("", "-dense", "-plan"))
                       + " --data {d}/scenes.h5 --probe both -o {d}/readback", "readback/readback.json"))
     if "pb" in variants:
         steps.append(Step("policy", "export {d}/runs/pb-lstm --format policy -o {d}/policy", "policy/bundle.pbb"))

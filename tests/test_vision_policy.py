@@ -18,7 +18,8 @@ from pbdcae_gen.cli import main
 from pbdcae_gen.common.errors import PbdcaeError
 from pbdcae_gen.data.demofile import DemoFile, DemoWriter
 from pbdcae_gen.data.synthesize import synthesize
-from pbdcae_gen.vision.model import feature_integers
+from pbdcae_gen.vision.model import feature_integers, frames_to_tensor
+from pbdcae_gen.motion.dense_tune import cached_inputs
 from pbdcae_gen.lstm.model import MotionLSTM, Normalizer
 from pbdcae_gen.synth.oracle import episode_features
 from pbdcae_gen.recipes import steps_of
@@ -484,6 +485,47 @@ def test_dense_only_keeps_the_convolutions_resumes_exactly_and_stays_golden_exac
     no_init = [x for x in argv if x not in ("--init-from", str(start))]
     assert main(no_init + ["-o", str(tmp_path / "bad")]) == 2
     assert "--init-from" in capsys.readouterr().err
+
+
+def test_dense_only_trains_a_float_encoder_on_its_own_cached_convolutions(rec_demos, tmp_path):
+    """fp: the cache is the float convolutions' last pool as float16 (what encode computes, to
+    float16's rounding); the convolutions and decoder stay, FC1 learns, --resume is exact; the
+    vision recipe gives fp the same dense and plan stages as pb, on the torch backend."""
+    start = tmp_path / "start"
+    train(TrainSettings(data=str(rec_demos), output=str(start), variant="fp", preset="tiny", epochs=1,
+                        batch_size=8, frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
+    argv = ["train", "dcae", "--variant", "fp", "--preset", "tiny", "--data", str(rec_demos), "--init-from",
+            str(start), "--aux-weight", "1", "--dense-only", "--aux-target", "plan", "--aux-frames", "3",
+            "--batch-size", "4", "--threads", "1", "--quiet"]
+    assert main(argv + ["-o", str(tmp_path / "whole"), "--epochs", "2"]) == 0
+    assert main(argv + ["-o", str(tmp_path / "cut"), "--epochs", "1"]) == 0
+    assert main(argv + ["-o", str(tmp_path / "cut"), "--epochs", "2", "--resume"]) == 0
+    a, _ = load_checkpoint(str(tmp_path / "whole"))
+    b, _ = load_checkpoint(str(tmp_path / "cut"))
+    s0, _ = load_checkpoint(str(start))
+    sd, s0d = a.state_dict(), s0.state_dict()
+    assert all(torch.equal(sd[k], b.state_dict()[k]) for k in sd)
+    assert all(torch.equal(sd[k], s0d[k]) for k in sd if k.startswith(("convs.", "decoder.")))
+    assert not torch.equal(sd["fcs.0.weight"], s0d["fcs.0.weight"]) and a.cfg.variant == "fp"
+    with DemoFile(str(rec_demos)) as d:
+        names = d.names()
+        frames = d.frames(names[1], slice(0, 4))
+    index = np.array([[1, 0], [1, 3], [1, 2]])
+    cached = cached_inputs(a, str(rec_demos), names, index, False)
+    taps: dict = {}
+    a.eval()
+    with torch.no_grad():
+        a.encode(frames_to_tensor(frames[[0, 3, 2]]), taps)
+    last = taps[max(k for k in taps if k.startswith("pool"))]
+    want = last.permute(0, 2, 3, 1).reshape(3, -1).numpy()     # (row, col, channel): FC1's order
+    assert cached.dtype == np.float16 and cached.shape == want.shape
+    assert np.allclose(cached.astype(np.float32), want, rtol=2 ** -10, atol=1e-6)
+    names_fp = [s.name for s, _ in steps_of("vision", "ci", str(tmp_path / "v"), ("pb", "fp"))]
+    steps = dict(steps_of("vision", "ci", str(tmp_path / "v"), ("pb", "fp")))
+    assert {"dcae-fp-dense", "dcae-fp-plan", "dcae-pb-dense", "dcae-pb-plan"} <= set(names_fp)
+    fp_member = " ".join(next(a for s, a in steps.items() if s.name == "lstm-fp-s0"))
+    assert "runs/fp-plan" in fp_member and "--teacher-misses" in fp_member
+    assert "--backend torch" in " ".join(next(a for s, a in steps.items() if s.name == "rollout-fp"))
 
 
 def test_the_shipped_policy_runs_out_of_the_box(tmp_path):

@@ -21,7 +21,7 @@ def cmd_train_dcae(args) -> None:
     if args.dense_only:
         from ..motion.dense_tune import train_dense   # lazy: it loads torch
         if args.foreground_weight or args.checkpoint_every or args.workers:
-            raise PbdcaeError("--dense-only trains the motion head alone on cached convolution bits: "
+            raise PbdcaeError("--dense-only trains the motion head alone on cached convolution outputs: "
                               "--foreground-weight, --checkpoint-every and --workers do not apply")
         r = train_dense(s)
         print(f"{args.output}: {r.get('epoch', 0)} epoch(s) of the dense layers, motion-head loss "
@@ -105,7 +105,8 @@ def register(groups: dict) -> None:
                         "--aux-target plan and K 1: the frame a --feature-hold 1 plan read-out sees")
     p.add_argument("--dense-only", action="store_true",
                    help="with --init-from and --aux-weight: train FC1/FC2 for the motion head alone, the "
-                        "convolutions frozen (their bits cached by the CPU encoder; no reconstruction)")
+                        "convolutions frozen (their outputs cached: a binary encoder's bits by the CPU encoder, a "
+                        "float one's values as float16; no reconstruction)")
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder")
     p.add_argument("--force", action="store_true", help="restart, replacing an existing run")
     p.add_argument("--quiet", action="store_true")

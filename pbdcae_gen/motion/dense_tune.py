@@ -1,17 +1,21 @@
-"""`pbdcae-gen train dcae --dense-only --init-from RUN --aux-weight W`: the binary encoder's dense
-layers (FC1, FC2 and FC2's batch norm, the host affine) trained for the motion head alone,
-the convolutions frozen as RUN has them.
+"""`pbdcae-gen train dcae --dense-only --init-from RUN --aux-weight W`: an encoder's dense layers
+(FC1, FC2 and FC2's batch norm, the host affine) trained for the motion head alone, the
+convolutions frozen as RUN has them.
 
 Why a stage of its own: the motion head (vision/train.py, --aux-weight) is what makes the 64
 features keep the towel, but on a CPU a full PB-DCAE step (convolutions forward and back, the
 decoder) takes ~1.1 s for 16 frames at the paper's size, and reconstruction still dominates what
-the dense layers learn.  With the convolutions frozen their output bits are a fixed function of
-the frame, so they are computed once, by the bit-packed CPU encoder (runtime/cpu_encoder.py,
-golden-exact; 12,544 bits per frame, packed), and the dense layers train on them at ~0.3 s per
-256 frames.  The convolutions, their thresholds and the bundle layout are untouched: the
-result is an ordinary PB encoder (export, golden, C-sim and the CPU encoder as before).  The
-decoder is not trained here and no longer matches the features: a PSNR of this encoder says
-nothing, and run.json records --dense-only.
+the dense layers learn.  With the convolutions frozen their output is a fixed function of the
+frame, so it is computed once and the dense layers train on it at ~0.3 s per 256 frames:
+- pb and fb: the last pool's bits, by the bit-packed CPU encoder (runtime/cpu_encoder.py, golden-exact;
+  12,544 bits per frame at the paper's size, packed 8 to a byte);
+- fp: the last pool's ReLU outputs, by the model's own float convolutions in torch, kept as
+  float16 (2 bytes a value: the cache of the paper's 12,544 values is 25 kB a frame; a value
+  rounds by at most 2^-11 of itself, far below what the dense layers resolve).
+The convolutions, their thresholds and the bundle layout are untouched: the result is an
+ordinary encoder of its variant (a pb one exports, and golden, C-sim and the CPU encoder are as
+before).  The decoder is not trained here and no longer matches the features: a PSNR of this
+encoder says nothing, and run.json records --dense-only.
 
 Cached frames: --frames-per-epoch evenly spaced frames of the training split (all of it when 0),
 of them the ones the head has a target for (--aux-frames K: each episode's first K);
@@ -39,37 +43,61 @@ from ..data.loader import FrameDataset
 from ..runtime.cpu_encoder import CpuEncoder
 from ..vision.checkpoint import load_checkpoint, save_checkpoint
 from ..vision.export import model_to_bundle
+from ..vision.model import frames_to_tensor
 from ..vision.motion_head import motion_targets, target_normalization
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "aux_loss", "lr", "epoch_s", "wall_s"]
 
 
 def cached_inputs(model, data: str, names: list[str], index: np.ndarray, progress: bool) -> np.ndarray:
-    """Packed bits (N, ceil(F / 8)) uint8 of the dense layers' input (the last pool, in the
-    flatten order FC1 reads), for the (episode, step) pairs of `index`, by the CPU encoder."""
-    bundle = model_to_bundle(model)
-    enc = CpuEncoder(bundle, threads=1)
-    last_pool = [lay.name for lay in bundle.layers if lay.name.startswith("pool")][-1]
+    """The dense layers' input (the last pool, in the flatten order FC1 reads) for the (episode,
+    step) pairs of `index`: packed bits (N, ceil(F / 8)) uint8 for a binary encoder, by the CPU
+    encoder; float16 (N, F) for a float one, by its torch convolutions in eval mode."""
+    if model.binary_encoder:
+        bundle = model_to_bundle(model)
+        enc = CpuEncoder(bundle, threads=1)
+        last_pool = [lay.name for lay in bundle.layers if lay.name.startswith("pool")][-1]
+
+        def convs(frames):
+            return np.stack([np.packbits(enc.run_layers(f)[last_pool].reshape(-1)) for f in frames])
+    else:
+        model.eval()
+
+        def convs(frames):
+            with torch.no_grad():
+                x = frames_to_tensor(frames).contiguous(memory_format=torch.channels_last)
+                for conv in model.convs:
+                    x = conv(x)
+                return x.permute(0, 2, 3, 1).reshape(x.shape[0], -1).numpy().astype(np.float16)
     # each episode's frames are read from its first to its last step in `index`, one episode at a time
     lo, hi = np.full(len(names), np.iinfo(np.int64).max), np.full(len(names), -1)
     np.minimum.at(lo, index[:, 0], index[:, 1])
     np.maximum.at(hi, index[:, 0], index[:, 1])
-    out = None
-    with DemoFile(data) as demos:
-        held, frames = -1, None
-        for i, (e, t) in enumerate(tqdm(index, desc="conv bits", unit="frame", disable=not progress)):
+    out, chunk = None, 32
+    with DemoFile(data) as demos, tqdm(total=len(index), desc="conv outputs", unit="frame",
+                                       disable=not progress) as bar:
+        held, frames, i = -1, None, 0
+        while i < len(index):
+            e = index[i, 0]
             if e != held:
                 held, frames = e, demos.frames(names[e], slice(int(lo[e]), int(hi[e]) + 1))
-            bits = enc.run_layers(frames[t - lo[e]])[last_pool].reshape(-1)
+            j = i
+            while j < len(index) and j - i < chunk and index[j, 0] == e:
+                j += 1
+            y = convs(frames[index[i:j, 1] - lo[e]])
             if out is None:
-                out = np.empty((len(index), (bits.size + 7) // 8), np.uint8)
-            out[i] = np.packbits(bits)
+                out = np.empty((len(index), y.shape[1]), y.dtype)
+            out[i:j] = y
+            bar.update(j - i)
+            i = j
     return out
 
 
-def _unpack(packed: np.ndarray, n: int) -> torch.Tensor:
-    """+-1 float (B, n) from packed bits (bit 1 <-> +1)."""
-    return torch.from_numpy(np.unpackbits(packed, axis=1, count=n).astype(np.float32) * 2 - 1)
+def _as_input(cached: np.ndarray, n: int) -> torch.Tensor:
+    """FC1's float input (B, n) from cached rows: +-1 from packed bits (bit 1 <-> +1), or the float16 values."""
+    if cached.dtype == np.uint8:
+        return torch.from_numpy(np.unpackbits(cached, axis=1, count=n).astype(np.float32) * 2 - 1)
+    return torch.from_numpy(cached.astype(np.float32))
 
 
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch",
@@ -102,12 +130,9 @@ def _train_dense(s) -> dict:
     settings = asdict(s)
     check_run_start(s, ckpt_path, settings, RESUME_MUST_MATCH)
     model, _ = load_checkpoint(s.init_from)
-    # pb only: the frozen convolutions are read by the bit-packed CPU encoder
-    if model.cfg.variant != "pb":
-        raise PbdcaeError(f"init_from {s.init_from}: a {model.cfg.variant!r} encoder; `dense_only` needs a pb one "
-                          f"(its frozen convolutions are read by the bit-packed CPU encoder)")
     if s.variant != model.cfg.variant:
-        raise PbdcaeError(f"variant {s.variant!r}: expected 'pb', the variant of {s.init_from} (`dense_only`)")
+        raise PbdcaeError(f"variant {s.variant!r}: expected {model.cfg.variant!r}, the variant of {s.init_from} "
+                          f"(`dense_only`)")
     train_set = FrameDataset(s.data, "train", model.cfg.height, model.cfg.width, ram_cache_bytes=0)
     per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target, s.aux_frames)
     # only the steps the head is taught are cached (all of them unless aux_frames or a plan is missing),
@@ -162,16 +187,14 @@ def _train_dense(s) -> dict:
                 continue                    # batch norm needs two samples
             for g in opt.param_groups:
                 g["lr"] = scheduled_lr(s.lr, s.lr_min, s.lr_schedule, state["global_step"], total)
-            x = _unpack(inputs[idx], n_in)
+            x = _as_input(inputs[idx], n_in)
             for fc in model.fcs:
                 x = fc(x)
             loss = F.mse_loss(aux(x), targets[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            with torch.no_grad():
-                for fc in model.fcs:
-                    fc.weight.clamp_(-1, 1)
+            model.clip_latent_weights()     # binary layers' latent weights in [-1, 1]; float ones untouched
             if not math.isfinite(loss.item()):
                 raise PbdcaeError(f"dense-only training diverged at step {state['global_step']}: loss {loss.item()}")
             loss_sum, nb = loss_sum + loss.item(), nb + 1
