@@ -18,7 +18,10 @@ from pbdcae_gen.data.synthesize import synthesize
 from pbdcae_gen.lstm.export import policy_arrays
 from pbdcae_gen.lstm.model import MotionLSTM, Normalizer
 from pbdcae_gen.robot import joint_slice
-from pbdcae_gen.vision.motion_head import episode_plan
+from pbdcae_gen.motion.train import load_sequences
+from pbdcae_gen.synth import oracle
+from pbdcae_gen.synth.kinematics import forward
+from pbdcae_gen.vision.motion_head import episode_plan, miss_spans
 from pbdcae_gen.vision.train import TrainSettings, train
 
 
@@ -235,3 +238,41 @@ def test_relative_joints_trains_from_the_plan_and_every_runtime_returns_angles(r
                  "--rounds", "1", "--episodes", "1", "--steps", "4", "--epochs", "1", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "relative_joints" in err and len(err.strip().splitlines()) == 1 and not dag.exists(), err
+
+
+def test_the_oracle_teacher_aims_at_the_misses_in_training_only(tmp_path):
+    """train lstm --encoder oracle --teacher-misses: in the training episodes the oracle's corner is, until
+    each miss is reopened, the right fingertip's table point at that miss (z 0); every other value and every
+    validation episode are the oracle's as before; the run trains, records it and rolls out on the oracle."""
+    g = np.zeros(30)
+    g[4:6] = 1
+    g[9:20] = 1
+    assert miss_spans(g) == [(0, 6, 4)] and miss_spans(np.zeros(30)) == [] and miss_spans(g[7:]) == []
+    joints = np.random.default_rng(5).uniform(-30, 30, size=(30, 12))
+    feats = np.random.default_rng(6).normal(size=(30, 7)).astype(np.float32)
+    aimed = oracle.aim_at_misses(feats, joints, miss_spans(g))
+    tip = forward("r", joints[4, :6])["tip"]
+    assert np.allclose(aimed[:6, :3], np.broadcast_to([tip[0], tip[1], 0.0], (6, 3)), atol=1e-6)
+    assert np.array_equal(aimed[6:], feats[6:]) and np.array_equal(aimed[:, 3:], feats[:, 3:])
+    rec_demos = tmp_path / "rec.h5"         # seed 3: a miss in a training episode and in the validation one
+    synthesize(str(rec_demos), 4, seed=3, height=23, width=21, length=60, progress=False, recovery_rate=0.5)
+    _, nf, plain = load_sequences(oracle.ORACLE, str(rec_demos), False)
+    _, _, taught = load_sequences(oracle.ORACLE, str(rec_demos), False, teacher_misses=True)
+    changed, val_misses = 0, 0
+    with DemoFile(str(rec_demos)) as d:
+        for split in ("train", "val"):
+            for (n, a), (_, b) in zip(plain[split], taught[split]):
+                spans = miss_spans(d.gripper[n]) if split == "train" else []
+                val_misses += split == "val" and bool(miss_spans(d.gripper[n]))
+                rows = np.zeros(len(a), bool)
+                for begin, reopen, _ in spans:
+                    rows[begin:reopen] = True
+                assert np.array_equal(a[~rows], b[~rows]) and np.array_equal(a[:, 3:], b[:, 3:])
+                changed += int(rows.any() and not np.array_equal(a[rows], b[rows]))
+    assert changed == 1 and val_misses == 1 and nf == len(oracle.FEATURE_NAMES)
+    out = tmp_path / "oracle"
+    assert main(["train", "lstm", "--encoder", "oracle", "--data", str(rec_demos), "-o", str(out), "--epochs", "1",
+                 "--batch-size", "2", "--teacher-misses", "--quiet"]) == 0
+    assert json.load(open(out / "run.json"))["teacher_misses"] is True
+    assert main(["rollout", "--policy", str(out), "--backend", "oracle", "--episodes", "1", "--steps", "5",
+                 "-o", str(tmp_path / "roll"), "--quiet"]) == 0

@@ -38,7 +38,7 @@ from ..lstm.checkpoint import load_lstm, save_lstm
 from ..lstm.model import MotionLSTM, Normalizer, chrono_init_
 from ..synth import oracle
 from ..vision.checkpoint import load_checkpoint, model_hash, resolve_model_path
-from ..vision.motion_head import PLAN_SPACES, episode_plan, step_plans
+from ..vision.motion_head import PLAN_SPACES, episode_plan, miss_spans, step_plans
 from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
@@ -203,15 +203,19 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     coordinates, joints or the fingertip (vision.motion_head.plan_in_space).  relative_joints (or a
     projection record's "relative_joints"): the sequences' joints are measured from the plan's grasp
     pose, features[0:12] (golden.lstm.relative_rows); it needs the joint plan held from frame 0
-    (plan_head, plan_space joints, hold 1), so that the origin is one pose for the whole episode."""
+    (plan_head, plan_space joints, hold 1), so that the origin is one pose for the whole episode.
+    teacher_misses: the training episodes' teacher aims at each missed grasp until it is reopened: with
+    plan_teacher the plan's grasp is the miss (vision.motion_head.step_plans); with the oracle its
+    corner is (synth.oracle.aim_at_misses).  The validation episodes keep what the policy runs on."""
     if plan_teacher and not plan_head:
         raise PbdcaeError("plan_teacher True: needs `plan_head` (it replaces the plan read-out in training)")
     if plan_space not in PLAN_SPACES:
         raise PbdcaeError(f"plan_space {plan_space!r}: expected one of {', '.join(PLAN_SPACES)}")
     if plan_space != "joints" and not plan_head:
         raise PbdcaeError(f"plan_space {plan_space!r}: needs `plan_head` (the coordinates of its read-out)")
-    if teacher_misses and not plan_teacher:
-        raise PbdcaeError("teacher_misses True: needs `plan_teacher` (it changes the teacher's plan)")
+    if teacher_misses and not (plan_teacher or encoder_run == oracle.ORACLE):
+        raise PbdcaeError("teacher_misses True: needs `plan_teacher` (it changes the teacher's plan) or the "
+                          "`encoder` oracle (it changes the oracle's corner)")
     if relative_joints and not (plan_head and plan_space == "joints" and hold == 1):
         raise PbdcaeError("relative_joints True: needs `plan_head` with plan_space joints and feature_hold 1 (the "
                           "origin is the grasp pose read out from frame 0, one pose for the whole episode)")
@@ -227,6 +231,9 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     if encoder_run == oracle.ORACLE:
         with DemoFile(data) as demos:
             feats = oracle.dataset_features(demos)
+            if teacher_misses:          # the training episodes aim at their misses; validation keeps the corner
+                for n in demos.names("train"):
+                    feats[n] = oracle.aim_at_misses(feats[n], demos.joints[n], miss_spans(demos.gripper[n]))
             record = oracle_encoder_record(demos.height, demos.width)
             split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
                      for s in ("train", "val")}

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..common.errors import PbdcaeError
+from .kinematics import forward
 from .scene import scene_towel, towel_step
 from .script import grasp_corner_index
 
@@ -48,6 +49,22 @@ def episode_features(seed: int, joints: np.ndarray, gripper: np.ndarray) -> np.n
     for t, (j, g) in enumerate(zip(np.asarray(joints, np.float64), np.asarray(gripper, np.float64).reshape(-1))):
         was_closed = towel_step(towel, j, g, was_closed)
         out[t] = towel_features(towel, corner)
+    return out
+
+
+def aim_at_misses(features: np.ndarray, joints: np.ndarray, spans) -> np.ndarray:
+    """A copy of an episode's oracle features (T, 7) whose corner, in each span (begin, reopen,
+    closing) of `spans` (vision.motion_head.miss_spans), is where the operator aimed instead: the
+    right fingertip's table position at that closing (z 0, as a corner at rest).  The oracle's
+    teacher of `train lstm --encoder oracle --teacher-misses`: fed the true corner through a miss
+    the operator chose at random, the LSTM learns the blur of the corner and the misses around it
+    (docs/reproduction.md, Issue 21 section 11); in the closed loop the oracle reads the true
+    corner as before."""
+    out = np.array(features, np.float32, copy=True)
+    half = np.asarray(joints).shape[1] // 2          # the right arm's joints lead (robot.JOINT_NAMES)
+    for begin, reopen, c in spans:
+        tip = forward("r", np.asarray(joints[c], np.float64)[:half])["tip"]
+        out[begin:reopen, 0:3] = (tip[0], tip[1], 0.0)
     return out
 
 

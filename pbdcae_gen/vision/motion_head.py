@@ -50,26 +50,37 @@ def episode_plan(joints: np.ndarray, gripper: np.ndarray, space: str = "joints")
     return plan_in_space(np.concatenate([j[starts[0]], j[ends[0]]]), space)
 
 
+def miss_spans(gripper: np.ndarray) -> list[tuple[int, int, int]]:
+    """(begin, reopen, closing) of each missed grasp, in order: every closing before the one that
+    held (gripper_changes "next" against "held"), from `begin` (0, or the previous miss's
+    reopening) to its own reopening, the span in which the operator's hand was going to the miss.
+    [] without a held grasp.  From the recorded gripper only."""
+    closed = np.asarray(gripper).reshape(-1) >= 0.5
+    held = [c for c in gripper_changes(closed, "held") if closed[c]]
+    if not held:
+        return []
+    every = gripper_changes(closed, "next")
+    out, begin = [], 0
+    for c in [c for c in every if closed[c] and c < held[0]]:
+        reopen = next((e for e in every if e > c and not closed[e]), held[0])
+        out.append((begin, reopen, c))
+        begin = reopen
+    return out
+
+
 def step_plans(joints: np.ndarray, gripper: np.ndarray, space: str = "joints") -> np.ndarray | None:
     """(T, P) float64: episode_plan at every step, except that before a missed grasp is reopened the
-    grasp part is the miss, where the operator's hand was going (every closing before the one that
-    held, gripper_changes "next" against "held").  The teacher of `train lstm --teacher-misses`.
-    Why: a held plan tells the LSTM nothing of a miss the operator chose at random, so taught the
-    held grasp through a miss it learns a first approach that is the average of the corner and the
-    misses around it.  None where episode_plan is None."""
+    grasp part is the miss, where the operator's hand was going (miss_spans).  The teacher of
+    `train lstm --teacher-misses`.  Why: a held plan tells the LSTM nothing of a miss the operator
+    chose at random, so taught the held grasp through a miss it learns a first approach that is
+    the average of the corner and the misses around it.  None where episode_plan is None."""
     plan = episode_plan(joints, gripper, "joints")
     if plan is None:
         return None
-    closed = np.asarray(gripper).reshape(-1) >= 0.5
-    held = [c for c in gripper_changes(closed, "held") if closed[c]][0]
-    every = gripper_changes(closed, "next")
     j = np.asarray(joints, np.float64)
     out = np.broadcast_to(plan, (len(j), len(plan))).copy()
-    begin = 0
-    for c in [c for c in every if closed[c] and c < held]:          # the misses, in order
-        reopen = next((e for e in every if e > c and not closed[e]), held)
+    for begin, reopen, c in miss_spans(gripper):
         out[begin:reopen, :len(plan) // 2] = j[c]
-        begin = reopen
     return np.stack([plan_in_space(r, space) for r in out]) if space != "joints" else out
 
 
