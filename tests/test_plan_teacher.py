@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from golden.lstm import LstmFileError, LstmRuntime
+from golden.lstm import LstmFileError, LstmRuntime, hold_rows, relative_rows
 from pbdcae_gen.artefacts import open_lstm_run
 from pbdcae_gen.cli import main
 from pbdcae_gen.common.errors import PbdcaeError
@@ -17,11 +17,15 @@ from pbdcae_gen.data.demofile import DemoFile
 from pbdcae_gen.data.synthesize import synthesize
 from pbdcae_gen.lstm.export import policy_arrays
 from pbdcae_gen.lstm.model import MotionLSTM, Normalizer
-from pbdcae_gen.robot import joint_slice
+from pbdcae_gen.motion.features import extract
+from pbdcae_gen.motion.plan_head import PLAN_OUTPUTS_TASK, plan_projection
 from pbdcae_gen.motion.train import load_sequences
+from pbdcae_gen.robot import joint_slice
+from pbdcae_gen.runtime.policy import Policy
 from pbdcae_gen.synth import oracle
 from pbdcae_gen.synth.kinematics import forward
-from pbdcae_gen.vision.motion_head import episode_plan, miss_spans
+from pbdcae_gen.vision.checkpoint import load_checkpoint
+from pbdcae_gen.vision.motion_head import episode_plan, miss_spans, plan_in_space, step_plans
 from pbdcae_gen.vision.train import TrainSettings, train
 
 
@@ -45,8 +49,6 @@ def tiny_encoder(rec_demos, tmp_path_factory):
 def test_task_space_plan_is_the_fingertip_at_the_grasp_and_the_release():
     """--plan-space task: the plan's 24 joints become the right fingertip's position at the grasp and at the
     release (the demonstrator's forward kinematics); an unknown space is one error naming the field."""
-    from pbdcae_gen.synth.kinematics import forward
-    from pbdcae_gen.vision.motion_head import plan_in_space
     rng = np.random.default_rng(3)
     j = rng.uniform(-40, 40, size=(20, 12))
     g = np.zeros(20)
@@ -64,7 +66,6 @@ def test_task_space_plan_is_the_fingertip_at_the_grasp_and_the_release():
 def test_step_plans_teach_the_miss_until_it_is_reopened():
     """--teacher-misses: before a missed grasp is reopened the teacher's grasp is the miss; from the reopening on,
     and in episodes without a miss, it is episode_plan's; the release part is always the held grasp's release."""
-    from pbdcae_gen.vision.motion_head import step_plans
     j = np.arange(40 * 12, dtype=np.float64).reshape(40, 12)
     g = np.zeros(40)
     g[5:7] = 1            # a miss, reopened at 7
@@ -89,9 +90,6 @@ def test_plan_head_in_task_space_trains_on_the_recorded_fingertips(rec_demos, ti
     """train lstm --plan-head --plan-space task --plan-teacher: six features, the training episodes' own
     fingertip plan at every step, validation the read-out; recorded in run.json; the policy runs on
     golden; without --plan-head it is refused in one line, nothing written."""
-    from pbdcae_gen.motion.plan_head import PLAN_OUTPUTS_TASK
-    from pbdcae_gen.motion.train import load_sequences
-    from pbdcae_gen.runtime.policy import Policy
     enc = tiny_encoder
     out = tmp_path / "lstm"
     assert main(["train", "lstm", "--encoder", str(enc), "--data", str(rec_demos), "-o", str(out), "--epochs", "1",
@@ -129,7 +127,6 @@ def test_plan_head_in_task_space_trains_on_the_recorded_fingertips(rec_demos, ti
 def test_relative_joints_torch_and_golden_agree(residual):
     """relative_joints: golden feeds the LSTM the joints minus the origin features[0:12] and adds the origin
     back to its joint prediction; torch, run on the relative sequence (training's view), predicts the same."""
-    from golden.lstm import relative_rows
     torch.manual_seed(0)
     rng = np.random.default_rng(2)
     nf = 24
@@ -176,8 +173,6 @@ def test_relative_joints_trains_from_the_plan_and_every_runtime_returns_angles(r
     are measured from each episode's recorded grasp pose, the policy file says so, the runtimes give joint
     angles back (the first prediction near the recorded start, as a trained LSTM's is), an ensemble keeps it,
     and the uses it cannot serve are one line, nothing written."""
-    from pbdcae_gen.motion.train import load_sequences
-    from pbdcae_gen.runtime.policy import Policy
     enc = tiny_encoder
     base = ["train", "lstm", "--encoder", str(enc), "--data", str(rec_demos), "--epochs", "3", "--batch-size", "2",
             "--quiet", "--plan-head", "--feature-hold", "1", "--plan-teacher"]
@@ -196,7 +191,6 @@ def test_relative_joints_trains_from_the_plan_and_every_runtime_returns_angles(r
         name = d.names("val")[0]
         frames, joints = d.frames(name, slice(0, 3)), np.asarray(d.joints[name][:3], np.float32)
         # --teacher-misses: the episodes with a miss are taught the miss first
-        from pbdcae_gen.vision.motion_head import step_plans
         _, _, misses = load_sequences(str(enc), str(rec_demos), False, False, True, 0.1, 1, True, "joints", False, True)
         for n, x in misses["train"]:
             plans = step_plans(d.joints[n], d.gripper[n])
@@ -276,3 +270,22 @@ def test_the_oracle_teacher_aims_at_the_misses_in_training_only(tmp_path):
     assert json.load(open(out / "run.json"))["teacher_misses"] is True
     assert main(["rollout", "--policy", str(out), "--backend", "oracle", "--episodes", "1", "--steps", "5",
                  "-o", str(tmp_path / "roll"), "--quiet"]) == 0
+
+
+def test_a_held_input_reads_only_its_first_frames_and_gives_the_same_sequences(rec_demos, tiny_encoder):
+    """extract(first=k) is the first k rows of the full extraction; the sequences of a plan head held over
+    k frames, built from them, equal the held projection of every frame's features."""
+    model, _ = load_checkpoint(str(tiny_encoder))
+    full = extract(model, str(rec_demos), progress=False, cache=False)
+    part = extract(model, str(rec_demos), progress=False, cache=False, first=2)
+    assert all(np.array_equal(part[n], full[n][:2]) for n in full)
+    record, nf, split = load_sequences(str(tiny_encoder), str(rec_demos), False, plan_head=True, hold=2)
+    w, b = np.asarray(record["projection"]["weight"]), np.asarray(record["projection"]["bias"])
+    with DemoFile(str(rec_demos)) as d:
+        ref = plan_projection(full, d, d.names("train"), 2, 0.1)       # the fit on every frame's features
+    assert np.allclose(ref["weight"], w, atol=1e-5) and np.allclose(ref["bias"], b, atol=1e-5)
+    for n, x in split["train"] + split["val"]:
+        want = hold_rows((full[n].astype(np.float32) @ w.T + b).astype(np.float32), 2)
+        assert x.shape[0] == len(full[n]) and np.allclose(x[:, :nf], want, atol=1e-6), n
+    with pytest.raises(PbdcaeError, match="first -1"):
+        extract(model, str(rec_demos), progress=False, cache=False, first=-1)

@@ -59,13 +59,18 @@ def integer_backend(model: PBDCAE, bundle, backend: str = "auto"):
 
 
 def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, progress: bool = True,
-            cache: bool = True, backend: str = "auto") -> dict[str, np.ndarray]:
+            cache: bool = True, backend: str = "auto", first: int = 0) -> dict[str, np.ndarray]:
     """Features of every episode of `data`: {episode name: (T, features) float32}.  Binary
-    encoders run on `backend` (integer_backend), every one checked against golden on a sample."""
+    encoders run on `backend` (integer_backend), every one checked against golden on a sample.
+    first > 0: each episode's first `first` frames only ((min(first, T), features)): what an LSTM
+    whose input is held from its first frames reads (golden.lstm.hold_rows), at a fraction of the
+    cost (a float encoder in torch takes ~10 ms a frame on one core, 30 min for 190,000 frames)."""
+    if first < 0:
+        raise PbdcaeError(f"first {first}: expected a frame count >= 0 (0: every frame)")
     bundle = model_to_bundle(model) if model.binary_encoder else None
     st = os.stat(data)
-    key = hashlib.sha256(f"{model_hash(model)}:{os.path.realpath(data)}:{st.st_size}:{st.st_mtime_ns}"
-                         .encode()).hexdigest()[:20]
+    key = hashlib.sha256((f"{model_hash(model)}:{os.path.realpath(data)}:{st.st_size}:{st.st_mtime_ns}"
+                          + (f":first{first}" if first else "")).encode()).hexdigest()[:20]
     from ..common.native import cache_dir
     cache_path = os.path.join(cache_dir(), "features", f"{key}.npz")
     if cache and os.path.isfile(cache_path):
@@ -87,12 +92,12 @@ def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, pr
             sample = np.stack([demos.frames(n, (demos.episode(n).length * (i + 1)) // (check_frames + 1))
                                for i, (n, _) in enumerate(picks)])
             check_against_golden(integers, bundle, sample, f"{data}: feature extraction", name)
-        total = sum(e.length for e in demos.episodes)
-        bar = tqdm(total=total, desc="features", unit="frame", disable=not progress, leave=False)
+        lengths = {e.name: min(e.length, first) if first else e.length for e in demos.episodes}
+        bar = tqdm(total=sum(lengths.values()), desc="features", unit="frame", disable=not progress, leave=False)
         for e in demos.episodes:
             feats = []
-            for i in range(0, e.length, batch):
-                frames = demos.frames(e.name, slice(i, min(i + batch, e.length)))
+            for i in range(0, lengths[e.name], batch):
+                frames = demos.frames(e.name, slice(i, min(i + batch, lengths[e.name])))
                 feats.append(features(bundle, integers(frames)) if bundle is not None
                              else encode_frames(model, frames))
                 bar.update(len(frames))

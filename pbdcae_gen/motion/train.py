@@ -240,7 +240,13 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         nf = len(oracle.FEATURE_NAMES)
     else:
         model, meta = load_checkpoint(encoder_run)
-        feats = extract(model, data, progress=progress)
+        # a held input reads the first `hold` frames only: the rest are extracted never, and stand in
+        # as copies of the last of them (every reader below holds them, golden.lstm.hold_rows)
+        feats = extract(model, data, progress=progress, first=hold)
+        if hold:
+            with DemoFile(data) as demos:
+                feats = {n: np.concatenate([f, np.repeat(f[-1:], demos.episode(n).length - len(f), 0)])
+                         for n, f in feats.items()}
         proj = None
         if isinstance(feature_head, dict):
             proj = feature_head
