@@ -95,6 +95,27 @@ VARIANTS = {
     "pb-plan-misses-s2": "the same, seed 2",
     "pb-plan-misses-ensemble2": "train ensemble of pb-plan-misses-s0 and -s1",
     "pb-plan-misses-ensemble3": "train ensemble of pb-plan-misses-s0, -s1 and -s2, all three (models/pb-vision from session 8)",
+    # session 9: two more seeds, and the shipped pack chosen among four merges by validation rollouts
+    "pb-plan-misses-s3": "pb-plan-misses-s0's recipe, seed 3 (session 9)",
+    "pb-plan-misses-s4": "the same, seed 4 (session 9)",
+    "pb-plan-misses-ensemble5": "train ensemble of pb-plan-misses-s0 to -s4, all five (session 9)",
+    "pb-plan-misses-select4": "train ensemble --select 4 of pb-plan-misses-s0 to -s4 by 50 validation scenes of "
+                              "rollout seed 100 (session 9)",
+    "pb-plan-misses-select3": "the three of pb-plan-misses-select4's candidates that fold most on its validation "
+                              "scenes, merged (session 9)",
+    "pb-plan-misses-ensemble3-val": "pb-plan-misses-ensemble3 on the 50 validation scenes of rollout seed 100",
+    "pb-plan-misses-ensemble5-val": "pb-plan-misses-ensemble5 on the validation scenes of seed 100",
+    "pb-plan-misses-select4-val": "pb-plan-misses-select4 on the validation scenes of seed 100 (its members were "
+                                  "chosen on them: not a test)",
+    "pb-plan-misses-select3-val": "pb-plan-misses-select3 on the validation scenes of seed 100 (chosen on them)",
+    "oracle-misses-s0": "oracle-first-event + --teacher-misses (the oracle's corner at each miss until it is "
+                        "reopened, in the training episodes; session 9)",
+    "oracle-misses-s1": "the same, seed 1",
+    "oracle-misses-ensemble2": "train ensemble of oracle-misses-s0 and -s1",
+    "fp-plan-misses-s0": "FP LSTM, pb-plan-misses-s0's recipe on fp_p1 (the FP encoder through the same dense and "
+                         "plan stages), --backend torch, seed 0 (session 9)",
+    "fp-plan-misses-s1": "the same, seed 1",
+    "fp-plan-misses-ensemble2": "train ensemble of fp-plan-misses-s0 and -s1, --backend torch",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {
@@ -206,10 +227,9 @@ def main():
             enc = None
             if v != "oracle":
                 enc = {"aux": _budget(os.path.join(runs, v))}
-                if v == "pb" and _budget(os.path.join(runs, "pb-dense")):
-                    enc["dense_only"] = _budget(os.path.join(runs, "pb-dense"))
-                if v == "pb" and _budget(os.path.join(runs, "pb-plan")):
-                    enc["dense_only_plan"] = _budget(os.path.join(runs, "pb-plan"))
+                for key, stage in (("dense_only", f"{v}-dense"), ("dense_only_plan", f"{v}-plan")):
+                    if _budget(os.path.join(runs, stage)):
+                        enc[key] = _budget(os.path.join(runs, stage))
             success[v] = {**_rollout(p, f"{v} policy of the vision recipe", _budget(lstm)), "encoder_training": enc}
     if success:
         out["rollout_success_vision"] = success
@@ -235,16 +255,20 @@ def main():
     p = os.path.join(a.root, "readback", "readback.json")
     if os.path.isfile(p):
         rb = _read(p)
-        # "pb": the encoder the PB policy runs on (runs/pb-plan, else runs/pb-dense, else runs/pb); "all": every row
-        policy_enc = next((os.path.realpath(os.path.join(runs, n)) for n in ("pb-plan", "pb-dense", "pb")
-                           if os.path.exists(os.path.join(runs, n))), None)
+        # "pb", "fp": the encoder each policy runs on (runs/<v>-plan, else runs/<v>-dense, else runs/<v>); "all": every row
         rows = {f"{os.path.basename(os.path.realpath(r['encoder']).removesuffix('/model.pt'))}:{r['probe']}": {
             "encoder": os.path.relpath(r["encoder"], a.root), "val_error_cm": round(r["val_error_cm"], 3),
             "mean_baseline_cm": round(r["mean_baseline_cm"], 3), "train_episodes": r["train_episodes"],
             "val_episodes": r["val_episodes"]} for r in rb["results"]}
-        mine = {r["probe"]: round(r["val_error_cm"], 3) for r in rb["results"]
-                if policy_enc and os.path.realpath(r["encoder"]).removesuffix("/model.pt") == policy_enc}
-        out["corner_readback_cm_vision"] = {"pb": mine, "all": rows}
+        readback = {}
+        for v in ("pb", "fp"):
+            policy_enc = next((os.path.realpath(os.path.join(runs, n)) for n in (f"{v}-plan", f"{v}-dense", v)
+                               if os.path.exists(os.path.join(runs, n))), None)
+            mine = {r["probe"]: round(r["val_error_cm"], 3) for r in rb["results"]
+                    if policy_enc and os.path.realpath(r["encoder"]).removesuffix("/model.pt") == policy_enc}
+            if mine:
+                readback[v] = mine
+        out["corner_readback_cm_vision"] = {**readback, "all": rows}
     p = os.path.join(a.root, "eval-lstm", "lstm.json")
     if os.path.isfile(p):
         ev = _read(p)
