@@ -88,7 +88,7 @@ def cmd_export(args) -> None:
                               f"a policy is an encoder and its LSTM")
         bundle, source = open_encoder(encoder)
         out = write_policy_pack(args.output, bundle, extra, force=args.force)
-        print(f"wrote {out}: policy pack ({source} + host/ LSTM files); `pbdcae-gen rollout --policy {out}` "
+        print(f"wrote {out}: policy pack (bundle.pbb from {source}, host/ LSTM files); `pbdcae-gen rollout --policy {out}` "
               f"runs it, `pbdcae-gen export {out} -o DIR --board B` makes its HLS project")
         return
     bundle, source = open_encoder(encoder)
