@@ -111,7 +111,6 @@ VARIANTS = {
     "oracle-misses-s0": "oracle-first-event + --teacher-misses (the oracle's corner at each miss until it is "
                         "reopened, in the training episodes; session 9)",
     "oracle-misses-s1": "the same, seed 1",
-    "oracle-misses-ensemble2": "train ensemble of oracle-misses-s0 and -s1",
     "fp-plan-misses-s0": "FP LSTM, pb-plan-misses-s0's recipe on fp_p1 (the FP encoder through the same dense and "
                          "plan stages), --backend torch, seed 0 (session 9)",
     "fp-plan-misses-s1": "the same, seed 1",
