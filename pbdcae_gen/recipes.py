@@ -13,8 +13,8 @@ still misses the grasp, because its 64 features barely hold the towel corner
 (docs/reproduction.md, "Issue 16").  'vision' is issue 21's: demonstrations with recoveries
 (a missed grasp reopened and retried), the encoder trained with a motion head beside the
 reconstruction (the joints at the next gripper change and 20 steps ahead, from the recording
-only), then its dense layers for the motion head alone (--dense-only) on 3,000 short
-demonstrations, then for the episode's plan from each one's first frame (--aux-target plan
+only), then its dense layers for the motion head alone (--dense-only, every variant: a binary
+encoder's convolution bits or a float one's values cached) on 3,000 short demonstrations, then for the episode's plan from each one's first frame (--aux-target plan
 --aux-frames 1), the LSTM on the plan read out of the first frame (taught with the recorded
 plans), with first-step feature normalization and the gripper events
 weighted, trained with `members` seeds (6 at full scale), of which the `select` (4) that fold
