@@ -455,23 +455,32 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     assert any("--aux-weight" in " ".join(a) for s, a in argv.items() if s.name == "dcae-pb")
 
 
-def test_dense_only_keeps_the_convolutions_resumes_exactly_and_stays_golden_exact(rec_demos, tmp_path, capsys):
+def _dense_only_whole_and_resumed(rec_demos, tmp_path, variant: str, extra: list[str], epochs: int):
+    """A tiny `variant` DCAE, then --dense-only from it run whole and cut after 1 epoch then resumed:
+    both must be equal, the convolutions and decoder the start's, FC1 trained.  Returns
+    (the trained model, the start folder, the dense-only argv without -o/--epochs)."""
     start = tmp_path / "start"
-    train(TrainSettings(data=str(rec_demos), output=str(start), variant="pb", preset="tiny", epochs=1,
+    train(TrainSettings(data=str(rec_demos), output=str(start), variant=variant, preset="tiny", epochs=1,
                         batch_size=8, frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
-    argv = ["train", "dcae", "--variant", "pb", "--preset", "tiny", "--data", str(rec_demos), "--init-from",
-            str(start), "--aux-weight", "1", "--dense-only", "--batch-size", "16", "--frames-per-epoch", "96",
-            "--threads", "1", "--quiet"]
-    assert main(argv + ["-o", str(tmp_path / "whole"), "--epochs", "3"]) == 0
+    argv = ["train", "dcae", "--variant", variant, "--preset", "tiny", "--data", str(rec_demos), "--init-from",
+            str(start), "--aux-weight", "1", "--dense-only", *extra, "--threads", "1", "--quiet"]
+    assert main(argv + ["-o", str(tmp_path / "whole"), "--epochs", str(epochs)]) == 0
     assert main(argv + ["-o", str(tmp_path / "cut"), "--epochs", "1"]) == 0
-    assert main(argv + ["-o", str(tmp_path / "cut"), "--epochs", "3", "--resume"]) == 0
+    assert main(argv + ["-o", str(tmp_path / "cut"), "--epochs", str(epochs), "--resume"]) == 0
     a, _ = load_checkpoint(str(tmp_path / "whole"))
     b, _ = load_checkpoint(str(tmp_path / "cut"))
     s0, _ = load_checkpoint(str(start))
-    assert all(torch.equal(a.state_dict()[k], b.state_dict()[k]) for k in a.state_dict())
     sd, s0d = a.state_dict(), s0.state_dict()
+    assert all(torch.equal(sd[k], b.state_dict()[k]) for k in sd)                                  # exact resume
     assert all(torch.equal(sd[k], s0d[k]) for k in sd if k.startswith(("convs.", "decoder.")))   # frozen
     assert not torch.equal(sd["fcs.0.weight"], s0d["fcs.0.weight"])                            # trained
+    assert a.cfg.variant == variant
+    return a, start, argv
+
+
+def test_dense_only_keeps_the_convolutions_resumes_exactly_and_stays_golden_exact(rec_demos, tmp_path, capsys):
+    a, start, argv = _dense_only_whole_and_resumed(rec_demos, tmp_path, "pb",
+                                                   ["--batch-size", "16", "--frames-per-epoch", "96"], 3)
     bundle = model_to_bundle(a)
     with DemoFile(str(rec_demos)) as d:
         frames = d.frames(d.names()[0], slice(0, 3))
@@ -491,22 +500,8 @@ def test_dense_only_trains_a_float_encoder_on_its_own_cached_convolutions(rec_de
     """fp: the cache is the float convolutions' last pool as float16 (what encode computes, to
     float16's rounding); the convolutions and decoder stay, FC1 learns, --resume is exact; the
     vision recipe gives fp the same dense and plan stages as pb, on the torch backend."""
-    start = tmp_path / "start"
-    train(TrainSettings(data=str(rec_demos), output=str(start), variant="fp", preset="tiny", epochs=1,
-                        batch_size=8, frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
-    argv = ["train", "dcae", "--variant", "fp", "--preset", "tiny", "--data", str(rec_demos), "--init-from",
-            str(start), "--aux-weight", "1", "--dense-only", "--aux-target", "plan", "--aux-frames", "3",
-            "--batch-size", "4", "--threads", "1", "--quiet"]
-    assert main(argv + ["-o", str(tmp_path / "whole"), "--epochs", "2"]) == 0
-    assert main(argv + ["-o", str(tmp_path / "cut"), "--epochs", "1"]) == 0
-    assert main(argv + ["-o", str(tmp_path / "cut"), "--epochs", "2", "--resume"]) == 0
-    a, _ = load_checkpoint(str(tmp_path / "whole"))
-    b, _ = load_checkpoint(str(tmp_path / "cut"))
-    s0, _ = load_checkpoint(str(start))
-    sd, s0d = a.state_dict(), s0.state_dict()
-    assert all(torch.equal(sd[k], b.state_dict()[k]) for k in sd)
-    assert all(torch.equal(sd[k], s0d[k]) for k in sd if k.startswith(("convs.", "decoder.")))
-    assert not torch.equal(sd["fcs.0.weight"], s0d["fcs.0.weight"]) and a.cfg.variant == "fp"
+    a, _, _ = _dense_only_whole_and_resumed(rec_demos, tmp_path, "fp",
+                                            ["--aux-target", "plan", "--aux-frames", "3", "--batch-size", "4"], 2)
     with DemoFile(str(rec_demos)) as d:
         names = d.names()
         frames = d.frames(names[1], slice(0, 4))
