@@ -14,10 +14,10 @@ still misses the grasp, because its 64 features barely hold the towel corner
 (a missed grasp reopened and retried), the encoder trained with a motion head beside the
 reconstruction (the joints at the next gripper change and 20 steps ahead, from the recording
 only), then its dense layers for the motion head alone (--dense-only, every variant: a binary
-encoder's convolution bits or a float one's values cached) on 3,000 short demonstrations, then for the episode's plan from each one's first frame (--aux-target plan
---aux-frames 1), the LSTM on the plan read out of the first frame (taught with the recorded
-plans), with first-step feature normalization and the gripper events
-weighted, trained with `members` seeds (6 at full scale), of which the `select` (4) that fold
+encoder's convolution bits or a float one's values cached) on 3,000 short demonstrations,
+then for the episode's plan from each one's first frame (--aux-target plan --aux-frames 1),
+the LSTM on the plan read out of the first frame (taught with the recorded plans), with
+first-step feature normalization and the gripper events weighted, trained with `members` seeds (6 at full scale), of which the `select` (4) that fold
 most on 50 validation scenes (rollout seed 100) are merged into one LSTM that predicts their
 mean (train ensemble --select; on the oracle 45/50 and 49/50 on two test scene sets, where the
 members fold 15-41/50 and all four seeds merged 36/50 and 42/50); it ends with the

@@ -132,7 +132,8 @@ def register(groups: dict) -> None:
     p.add_argument("--teacher-misses", action="store_true",
                    help="with --plan-teacher: until a missed grasp is reopened, the teacher's grasp is the miss, where "
                         "the operator's hand was going, not the grasp that held (from the recording's gripper); "
-                        "with --encoder oracle: the oracle's corner is, in the training episodes, the miss's point")
+                        "with --encoder oracle: the oracle's corner is, in the training episodes, the miss's point "
+                        "(measured worse for the oracle, docs/reproduction.md Issue 21 section 12)")
     p.add_argument("--relative-joints", action="store_true",
                    help="with --plan-head --feature-hold 1: the LSTM's joints, in and out, are measured from the plan "
                         "read-out's grasp pose, so that every scene's grasp is at 0 (golden/lstm.py relative_rows)")

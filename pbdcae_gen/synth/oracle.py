@@ -59,7 +59,9 @@ def aim_at_misses(features: np.ndarray, joints: np.ndarray, spans) -> np.ndarray
     teacher of `train lstm --encoder oracle --teacher-misses`: fed the true corner through a miss
     the operator chose at random, the LSTM learns the blur of the corner and the misses around it
     (docs/reproduction.md, Issue 21 section 11); in the closed loop the oracle reads the true
-    corner as before."""
+    corner as before.  Measured worse (section 12: seeds 0 and 1 fold 10 and 2/50 against 38 and 29
+    without): taught a corner that jumps at each reopening, the oracle retries only when its
+    corner moves, and in the closed loop it does not.  Kept as that measurement, not a recipe."""
     out = np.array(features, np.float32, copy=True)
     half = np.asarray(joints).shape[1] // 2          # the right arm's joints lead (robot.JOINT_NAMES)
     for begin, reopen, c in spans:
