@@ -24,6 +24,8 @@ from pbdcae_gen.robot import joint_slice
 from pbdcae_gen.runtime.policy import Policy
 from pbdcae_gen.synth import oracle
 from pbdcae_gen.synth.kinematics import forward
+from pbdcae_gen.synth.scene import Demonstrator
+from pbdcae_gen.synth.towel import Towel
 from pbdcae_gen.vision.checkpoint import load_checkpoint
 from pbdcae_gen.vision.motion_head import episode_plan, miss_spans, plan_in_space, step_plans
 from pbdcae_gen.vision.train import TrainSettings, train
@@ -270,6 +272,59 @@ def test_the_oracle_teacher_aims_at_the_misses_in_training_only(tmp_path):
     assert json.load(open(out / "run.json"))["teacher_misses"] is True
     assert main(["rollout", "--policy", str(out), "--backend", "oracle", "--episodes", "1", "--steps", "5",
                  "-o", str(tmp_path / "roll"), "--quiet"]) == 0
+
+
+def test_the_oracle_takes_the_plan_recipe_its_read_out_runs_in_the_closed_loop(tmp_path, capsys):
+    """train lstm --encoder oracle --plan-head --feature-hold 1 --plan-teacher --teacher-misses: the oracle's
+    7 numbers take the image encoder's place in the PB recipe.  The projection is the ridge fit of frame 0's
+    oracle features to the plan; validation sees that read-out held, training its step plans (the misses
+    as the grasp); the rollout on the oracle backend feeds the runtime exactly the validation rows' form."""
+    rec_demos = tmp_path / "rec.h5"         # seed 3: a miss in a training episode
+    synthesize(str(rec_demos), 4, seed=3, height=23, width=21, length=60, progress=False, recovery_rate=0.5)
+    record, nf, split = load_sequences(oracle.ORACLE, str(rec_demos), False, plan_head=True, hold=1,
+                                       plan_teacher=True, teacher_misses=True)
+    proj = record["projection"]
+    w, b = np.asarray(proj["weight"]), np.asarray(proj["bias"])
+    assert nf == 24 and w.shape == (24, len(oracle.FEATURE_NAMES)) and proj["hold"] == 1
+    with DemoFile(str(rec_demos)) as d:
+        feats = oracle.dataset_features(d)
+        ref = plan_projection(feats, d, d.names("train"), 1, 0.1)
+        assert np.allclose(ref["weight"], w, atol=1e-6) and np.allclose(ref["bias"], b, atol=1e-6)
+        for n, x in split["val"]:
+            first = (feats[n][0] @ w.T + b).astype(np.float32)
+            assert np.allclose(x[:, :nf], np.broadcast_to(first, (len(x), nf)), atol=1e-5), n
+        misses = 0
+        for n, x in split["train"]:
+            assert np.allclose(x[:, :nf], step_plans(d.joints[n], d.gripper[n]), atol=1e-4), n
+            misses += bool(miss_spans(d.gripper[n]))
+    assert misses >= 1
+    out = tmp_path / "oracle-plan"
+    assert main(["train", "lstm", "--encoder", "oracle", "--data", str(rec_demos), "-o", str(out), "--epochs", "1",
+                 "--batch-size", "2", "--plan-head", "--feature-hold", "1", "--plan-teacher", "--teacher-misses",
+                 "--quiet"]) == 0
+    rt = LstmRuntime(open_lstm_run(str(out)).host_arrays(), "oracle-plan")
+    assert np.allclose(rt.proj[0], w) and rt.hold.k == 1
+    pol = Policy.from_run(str(out), "oracle")
+    demo = Demonstrator(23, 21, seed=4)
+    pol.bind_scene(demo)
+    pol.reset()
+    frame = demo.render()
+    first = oracle.towel_features(demo.towel, pol.encode.corner)
+    want = (first @ w.T + b).astype(np.float32)
+    for step in range(3):       # held: the first step's read-out stays when the towel moves afterwards
+        pol.step(frame, demo.joints, float(demo.gripper))
+        assert np.allclose(pol.last_input[:nf], want, atol=1e-5), step
+        p = demo.params
+        demo.towel = Towel(np.array(p.towel_center) + 0.03 * (step + 1), p.towel_yaw, p.towel_size)
+    assert not np.allclose(oracle.towel_features(demo.towel, pol.encode.corner), first)
+    assert main(["rollout", "--policy", str(out), "--backend", "oracle", "--episodes", "1", "--steps", "5",
+                 "-o", str(tmp_path / "roll"), "--quiet"]) == 0
+    capsys.readouterr()
+    bad = tmp_path / "bad"
+    assert main(["train", "lstm", "--encoder", "oracle", "--data", str(rec_demos), "-o", str(bad), "--epochs", "1",
+                 "--feature-head", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "no motion head" in err and len(err.strip().splitlines()) == 1 and not bad.exists(), err
 
 
 def test_a_held_input_reads_only_its_first_frames_and_gives_the_same_sequences(rec_demos, tiny_encoder):

@@ -378,7 +378,7 @@ def test_feature_head_projects_the_features_in_training_and_on_every_runtime(rec
     with pytest.raises(LstmFileError, match="'feature_proj_b' missing"):
         LstmRuntime({k: v for k, v in arrays.items() if k != "feature_proj_b"})
     capsys.readouterr()
-    for encoder, word in ((str(plain), "has no motion head"), ("oracle", "no image features to project")):
+    for encoder, word in ((str(plain), "has no motion head"), ("oracle", "no motion head to project with")):
         out = tmp_path / f"bad-{os.path.basename(encoder)}"
         assert main(["train", "lstm", "--encoder", encoder, "--data", str(rec_demos), "-o", str(out),
                      "--epochs", "1", "--feature-head", "--quiet"]) == 2
@@ -658,8 +658,3 @@ def test_plan_head_with_hold_trains_and_every_runtime_sees_the_training_sequence
         assert code == 2
         err = capsys.readouterr().err
         assert word in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
-    out = tmp_path / "bad-oracle"
-    assert main(["train", "lstm", "--encoder", "oracle", "--data", str(rec_demos), "-o", str(out), "--epochs", "1",
-                 "--plan-head", "--quiet"]) == 2
-    err = capsys.readouterr().err
-    assert "no image features" in err and len(err.strip().splitlines()) == 1 and not out.exists(), err

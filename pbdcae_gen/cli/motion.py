@@ -120,7 +120,8 @@ def register(groups: dict) -> None:
     p.add_argument("--plan-head", action="store_true",
                    help="the LSTM's features are a ridge read-out of the episode's plan (the joints at the grasp "
                         "that held and at its release, from the recording), fit on the training episodes' "
-                        "features; a fixed linear map the host applies (docs/training.md)")
+                        "features (with --encoder oracle: of the towel state's 7 numbers); a fixed linear map "
+                        "the host applies (docs/training.md)")
     p.add_argument("--plan-ridge", type=NONNEGATIVE, default=0.1,
                    help="the plan read-out's ridge penalty against the mean squared error")
     p.add_argument("--plan-teacher", action="store_true",

@@ -205,8 +205,10 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     pose, features[0:12] (golden.lstm.relative_rows); it needs the joint plan held from frame 0
     (plan_head, plan_space joints, hold 1), so that the origin is one pose for the whole episode.
     teacher_misses: the training episodes' teacher aims at each missed grasp until it is reopened: with
-    plan_teacher the plan's grasp is the miss (vision.motion_head.step_plans); with the oracle its
-    corner is (synth.oracle.aim_at_misses).  The validation episodes keep what the policy runs on."""
+    plan_teacher the plan's grasp is the miss (vision.motion_head.step_plans); with the oracle alone its
+    corner is (synth.oracle.aim_at_misses).  The validation episodes keep what the policy runs on.
+    The oracle takes plan_head and hold like an image encoder (its 7 features in place of the 64):
+    the PB recipe's motion model given the towel's exact state, which isolates what the read-out costs."""
     if plan_teacher and not plan_head:
         raise PbdcaeError("plan_teacher True: needs `plan_head` (it replaces the plan read-out in training)")
     if plan_space not in PLAN_SPACES:
@@ -223,20 +225,17 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         raise PbdcaeError(f"feature_hold {hold}: expected >= 0 frames (0: no hold)")
     if feature_head is True and plan_head:
         raise PbdcaeError("plan_head True: `feature_head` is also set; the LSTM sees one projection")
-    wants = [name for name, on in (("feature_head", feature_head), ("plan_head", plan_head),
-                                   ("feature_hold", hold)) if on]
-    if wants and encoder_run == oracle.ORACLE:
-        raise PbdcaeError(f"{wants[0]} {'True' if wants[0] != 'feature_hold' else hold}: the oracle has no "
-                          f"image features to project (`encoder` oracle)")
+    if feature_head is True and encoder_run == oracle.ORACLE:
+        raise PbdcaeError("feature_head True: the oracle has no motion head to project with (`encoder` oracle); "
+                          "`plan_head` fits its own read-out")
     if encoder_run == oracle.ORACLE:
+        model = None
         with DemoFile(data) as demos:
             feats = oracle.dataset_features(demos)
-            if teacher_misses:          # the training episodes aim at their misses; validation keeps the corner
-                for n in demos.names("train"):
+            if teacher_misses and not plan_teacher:     # the corner aims at the misses (with a plan teacher,
+                for n in demos.names("train"):          # the plan does, below); validation keeps the corner
                     feats[n] = oracle.aim_at_misses(feats[n], demos.joints[n], miss_spans(demos.gripper[n]))
             record = oracle_encoder_record(demos.height, demos.width)
-            split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
-                     for s in ("train", "val")}
         nf = len(oracle.FEATURE_NAMES)
     else:
         model, meta = load_checkpoint(encoder_run)
@@ -247,44 +246,43 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
             with DemoFile(data) as demos:
                 feats = {n: np.concatenate([f, np.repeat(f[-1:], demos.episode(n).length - len(f), 0)])
                          for n, f in feats.items()}
-        proj = None
-        if isinstance(feature_head, dict):
-            proj = feature_head
-        elif feature_head:
-            proj = {**feature_projection(encoder_run, model), "hold": int(hold)}
-        elif plan_head:
-            with DemoFile(data) as demos:
-                proj = plan_projection(feats, demos, demos.names("train"), hold, plan_ridge, plan_space)
-            proj = {**proj, "weight": torch.from_numpy(proj["weight"]), "bias": torch.from_numpy(proj["bias"]),
-                    **({"relative_joints": True} if relative_joints else {})}
-        elif hold:
-            e = model.cfg.feature_size
-            proj = {"weight": torch.eye(e), "bias": torch.zeros(e), "hold": int(hold),
-                    "source": f"identity, held over {hold} frame(s)"}
-        if proj is not None:
-            w, b = np.asarray(proj["weight"], np.float32), np.asarray(proj["bias"], np.float32)
-            k = int(proj.get("hold", 0))
-            feats = {n: hold_rows((f.astype(np.float32) @ w.T + b).astype(np.float32), k) for n, f in feats.items()}
-        if plan_teacher:
-            with DemoFile(data) as demos:
-                for n in demos.names("train"):
-                    if teacher_misses:
-                        plans = step_plans(demos.joints[n], demos.gripper[n], plan_space)
-                        if plans is not None:
-                            feats[n] = plans.astype(np.float32)
-                        continue
-                    plan = episode_plan(demos.joints[n], demos.gripper[n], plan_space)
-                    if plan is not None:        # no grasp and release recorded: the read-out stays
-                        feats[n] = np.broadcast_to(plan.astype(np.float32), feats[n].shape).copy()
-        with DemoFile(data) as demos:
-            split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
-                     for s in ("train", "val")}
-        if proj is not None and proj.get("relative_joints"):
-            nfp = int(np.asarray(proj["weight"]).shape[0])
-            split = {k: [(n, relative_rows(x, nfp, NUM_JOINTS)) for n, x in v] for k, v in split.items()}
         record, nf = encoder_record(encoder_run, model, meta), model.cfg.feature_size
-        if proj is not None:
-            record["projection"], nf = proj, int(np.asarray(proj["weight"]).shape[0])
+    proj = None
+    if isinstance(feature_head, dict):
+        proj = feature_head
+    elif feature_head:
+        proj = {**feature_projection(encoder_run, model), "hold": int(hold)}
+    elif plan_head:
+        with DemoFile(data) as demos:
+            proj = plan_projection(feats, demos, demos.names("train"), hold, plan_ridge, plan_space)
+        proj = {**proj, "weight": torch.from_numpy(proj["weight"]), "bias": torch.from_numpy(proj["bias"]),
+                **({"relative_joints": True} if relative_joints else {})}
+    elif hold:
+        proj = {"weight": torch.eye(nf), "bias": torch.zeros(nf), "hold": int(hold),
+                "source": f"identity, held over {hold} frame(s)"}
+    if proj is not None:
+        w, b = np.asarray(proj["weight"], np.float32), np.asarray(proj["bias"], np.float32)
+        k = int(proj.get("hold", 0))
+        feats = {n: hold_rows((f.astype(np.float32) @ w.T + b).astype(np.float32), k) for n, f in feats.items()}
+    if plan_teacher:
+        with DemoFile(data) as demos:
+            for n in demos.names("train"):
+                if teacher_misses:
+                    plans = step_plans(demos.joints[n], demos.gripper[n], plan_space)
+                    if plans is not None:
+                        feats[n] = plans.astype(np.float32)
+                    continue
+                plan = episode_plan(demos.joints[n], demos.gripper[n], plan_space)
+                if plan is not None:        # no grasp and release recorded: the read-out stays
+                    feats[n] = np.broadcast_to(plan.astype(np.float32), feats[n].shape).copy()
+    with DemoFile(data) as demos:
+        split = {s: list(zip(demos.names(s), visuomotor_sequences(feats, demos, demos.names(s))))
+                 for s in ("train", "val")}
+    if proj is not None and proj.get("relative_joints"):
+        nfp = int(np.asarray(proj["weight"]).shape[0])
+        split = {k: [(n, relative_rows(x, nfp, NUM_JOINTS)) for n, x in v] for k, v in split.items()}
+    if proj is not None:
+        record["projection"], nf = proj, int(np.asarray(proj["weight"]).shape[0])
     if not split["train"]:
         raise PbdcaeError(f"{data}: no training episodes")
     return record, nf, split
