@@ -327,6 +327,53 @@ def test_the_oracle_takes_the_plan_recipe_its_read_out_runs_in_the_closed_loop(t
     assert "no motion head" in err and len(err.strip().splitlines()) == 1 and not bad.exists(), err
 
 
+def test_plan_data_fits_the_read_out_on_another_file_and_refuses_what_cannot_be_fit(rec_demos, tiny_encoder,
+                                                                                     tmp_path, capsys):
+    """train lstm --plan-head --plan-data FILE: the projection is the ridge fit on FILE's training episodes
+    (their first `hold` frames), the LSTM's sequences are data's episodes through it; the oracle takes it
+    too.  Without --plan-head, with frames of another size, or without training episodes: one line, exit 2,
+    nothing written."""
+    other = tmp_path / "other.h5"
+    synthesize(str(other), 5, seed=9, height=23, width=21, length=30, progress=False)
+    model, _ = load_checkpoint(str(tiny_encoder))
+    record, nf, split = load_sequences(str(tiny_encoder), str(rec_demos), False, plan_head=True, hold=1,
+                                       plan_data=str(other))
+    w, b = np.asarray(record["projection"]["weight"]), np.asarray(record["projection"]["bias"])
+    with DemoFile(str(other)) as d:
+        of = extract(model, str(other), progress=False, cache=False)       # every frame: the fit reads the first
+        ref = plan_projection(of, d, d.names("train"), 1, 0.1)
+    assert np.allclose(ref["weight"], w, atol=1e-5) and np.allclose(ref["bias"], b, atol=1e-5)
+    own, _, _ = load_sequences(str(tiny_encoder), str(rec_demos), False, plan_head=True, hold=1)
+    assert not np.allclose(np.asarray(own["projection"]["weight"]), w)
+    full = extract(model, str(rec_demos), progress=False, cache=False, first=1)
+    for n, x in split["train"] + split["val"]:
+        assert np.allclose(x[:, :nf], np.broadcast_to(w @ full[n][0] + b, (len(x), nf)), atol=1e-5), n
+    orec, _, _ = load_sequences(oracle.ORACLE, str(rec_demos), False, plan_head=True, hold=1, plan_data=str(other))
+    with DemoFile(str(other)) as d:
+        oref = plan_projection(oracle.dataset_features(d), d, d.names("train"), 1, 0.1)
+    assert np.allclose(oref["weight"], np.asarray(orec["projection"]["weight"]), atol=1e-6)
+    out = tmp_path / "lstm"
+    assert main(["train", "lstm", "--encoder", str(tiny_encoder), "--data", str(rec_demos), "-o", str(out),
+                 "--epochs", "1", "--batch-size", "2", "--plan-head", "--feature-hold", "1", "--plan-data",
+                 str(other), "--quiet"]) == 0
+    assert json.load(open(out / "run.json"))["plan_data"] == str(other)
+    assert np.allclose(open_lstm_run(str(out)).host_arrays()["feature_proj_w"], w, atol=1e-5)
+    capsys.readouterr()
+    wide = tmp_path / "wide.h5"
+    synthesize(str(wide), 3, seed=9, height=23, width=25, length=30, progress=False)
+    val_only = tmp_path / "val_only.h5"
+    synthesize(str(val_only), 1, seed=9, height=23, width=21, length=30, progress=False, val_every=1)
+    for extra, word in ((["--plan-data", str(other)], "needs --plan-head"),
+                        (["--plan-head", "--plan-data", str(wide)], "expected 23x21"),
+                        (["--plan-head", "--plan-data", str(val_only)], "no training episodes"),
+                        (["--plan-head", "--plan-data", str(tmp_path / "none.h5")], "none.h5")):
+        bad = tmp_path / "bad"
+        assert main(["train", "lstm", "--encoder", str(tiny_encoder), "--data", str(rec_demos), "-o", str(bad),
+                     "--epochs", "1", "--quiet"] + extra) == 2
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1 and not bad.exists(), err
+
+
 def test_a_held_input_reads_only_its_first_frames_and_gives_the_same_sequences(rec_demos, tiny_encoder):
     """extract(first=k) is the first k rows of the full extraction; the sequences of a plan head held over
     k frames, built from them, equal the held projection of every frame's features."""

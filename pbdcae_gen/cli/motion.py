@@ -17,9 +17,10 @@ from .settings import settings_from
 def cmd_train_lstm(args) -> None:
     from ..motion.train import LstmSettings, train_lstm   # lazy: it loads torch
     check_output(args.output, [args.data] + ([] if args.encoder == "oracle" else [args.encoder])
-                 + ([args.init_from] if args.init_from else []))
+                 + ([args.init_from] if args.init_from else []) + ([args.plan_data] if args.plan_data else []))
     s = settings_from(LstmSettings, args, progress=not args.quiet,
-                      init_from=os.path.abspath(args.init_from) if args.init_from else "")
+                      init_from=os.path.abspath(args.init_from) if args.init_from else "",
+                      plan_data=os.path.abspath(args.plan_data) if args.plan_data else "")
     r = train_lstm(s)
     print(f"{args.output}: {r.get('epoch', 0)} epoch(s), loss {r.get('loss', float('nan')):.5f}, "
           f"multi-step joint RMSE on val {r.get('val_joint_rmse_deg')} deg")
@@ -122,6 +123,9 @@ def register(groups: dict) -> None:
                         "that held and at its release, from the recording), fit on the training episodes' "
                         "features (with --encoder oracle: of the towel state's 7 numbers); a fixed linear map "
                         "the host applies (docs/training.md)")
+    p.add_argument("--plan-data", default="", metavar="FILE",
+                   help="with --plan-head: fit the read-out on FILE's training episodes instead of --data's "
+                        "(e.g. many short recordings: the read-out sees more scenes than the LSTM's demonstrations)")
     p.add_argument("--plan-ridge", type=NONNEGATIVE, default=0.1,
                    help="the plan read-out's ridge penalty against the mean squared error")
     p.add_argument("--plan-teacher", action="store_true",

@@ -220,7 +220,7 @@ def _run_dagger(s: DaggerSettings) -> dict:
 # different recipe than was asked.
 INHERITED = ("head", "feature_norm", "event_weight", "event_window", "joint_norm", "feature_weight", "gripper_weight",
              "gripper_lead", "binary_gripper", "feature_head", "plan_head", "plan_ridge", "feature_hold",
-             "plan_teacher", "plan_space", "relative_joints", "teacher_misses")
+             "plan_teacher", "plan_space", "relative_joints", "teacher_misses", "plan_data")
 
 
 def _read_state(path: str) -> dict:

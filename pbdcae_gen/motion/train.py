@@ -58,7 +58,8 @@ RESUME_MUST_MATCH = ("encoder", "batch_size", "lr", "lr_schedule", "lr_min", "al
                      "dagger_weight", "dagger_gripper_weight", "head", "feature_norm", "event_weight",
                      "event_window", "feature_weight", "gripper_weight", "gripper_lead",
                      "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
-                     "feature_hold", "plan_teacher", "plan_space", "relative_joints", "teacher_misses")
+                     "feature_hold", "plan_teacher", "plan_space", "relative_joints", "teacher_misses",
+                     "plan_data")
 INITS = ("chrono", "torch")            # LSTM gate biases: chrono (lstm.model.chrono_init_) or torch's default
 JOINT_NORMS = ("pooled", "per-joint")  # one std for the 12 joints, or one per joint (lstm.model.Normalizer)
 HEADS = ("absolute", "residual")      # the output head (lstm/model.py)
@@ -102,6 +103,7 @@ class LstmSettings(RunSettings):
     feature_hold: int = 0            # ... the mean of the first K projected feature vectors, held (golden.lstm.FeatureHold)
     relative_joints: bool = False    # ... the joints measured from the plan's grasp pose, in and out (golden.lstm.relative_rows)
     teacher_misses: bool = False     # ... the teacher's grasp is a missed grasp until it is reopened (motion_head.step_plans)
+    plan_data: str = ""              # ... the read-out fit on this file's training episodes instead of data's
 
 
 def oracle_encoder_record(height: int, width: int) -> dict:
@@ -189,7 +191,8 @@ def feature_projection(encoder_run: str, model) -> dict:
 
 def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_head: bool | dict = False,
                    plan_head: bool = False, plan_ridge: float = 0.1, hold: int = 0, plan_teacher: bool = False,
-                   plan_space: str = "joints", relative_joints: bool = False, teacher_misses: bool = False):
+                   plan_space: str = "joints", relative_joints: bool = False, teacher_misses: bool = False,
+                   plan_data: str = ""):
     """(encoder record, feature count, {split: [(name, sequence before normalization)]}).
     encoder_run 'oracle': the demonstrator's towel state in place of image features (synth/oracle.py).
     feature_head: True, or a record's projection (its "hold" included): the features projected
@@ -208,7 +211,10 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     plan_teacher the plan's grasp is the miss (vision.motion_head.step_plans); with the oracle alone its
     corner is (synth.oracle.aim_at_misses).  The validation episodes keep what the policy runs on.
     The oracle takes plan_head and hold like an image encoder (its 7 features in place of the 64):
-    the PB recipe's motion model given the towel's exact state, which isolates what the read-out costs."""
+    the PB recipe's motion model given the towel's exact state, which isolates what the read-out costs.
+    plan_data (with plan_head): the read-out is fit on that file's training episodes instead of
+    data's (their first `hold` frames, or every frame without a hold): a file of many short recordings
+    shows the read-out far more scenes than the long demonstrations the LSTM learns from."""
     if plan_teacher and not plan_head:
         raise PbdcaeError("plan_teacher True: needs `plan_head` (it replaces the plan read-out in training)")
     if plan_space not in PLAN_SPACES:
@@ -223,6 +229,8 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
                           "origin is the grasp pose read out from frame 0, one pose for the whole episode)")
     if hold < 0:
         raise PbdcaeError(f"feature_hold {hold}: expected >= 0 frames (0: no hold)")
+    if plan_data and not plan_head:
+        raise PbdcaeError("plan_data set: needs `plan_head` (it is the file the plan read-out is fit on)")
     if feature_head is True and plan_head:
         raise PbdcaeError("plan_head True: `feature_head` is also set; the LSTM sees one projection")
     if feature_head is True and encoder_run == oracle.ORACLE:
@@ -230,8 +238,8 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
                           "`plan_head` fits its own read-out")
     if encoder_run == oracle.ORACLE:
         model = None
+        feats = _features(None, data, hold, progress)
         with DemoFile(data) as demos:
-            feats = oracle.dataset_features(demos)
             if teacher_misses and not plan_teacher:     # the corner aims at the misses (with a plan teacher,
                 for n in demos.names("train"):          # the plan does, below); validation keeps the corner
                     feats[n] = oracle.aim_at_misses(feats[n], demos.joints[n], miss_spans(demos.gripper[n]))
@@ -239,13 +247,7 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
         nf = len(oracle.FEATURE_NAMES)
     else:
         model, meta = load_checkpoint(encoder_run)
-        # a held input reads the first `hold` frames only: the rest are extracted never, and stand in
-        # as copies of the last of them (every reader below holds them, golden.lstm.hold_rows)
-        feats = extract(model, data, progress=progress, first=hold)
-        if hold:
-            with DemoFile(data) as demos:
-                feats = {n: np.concatenate([f, np.repeat(f[-1:], demos.episode(n).length - len(f), 0)])
-                         for n, f in feats.items()}
+        feats = _features(model, data, hold, progress)
         record, nf = encoder_record(encoder_run, model, meta), model.cfg.feature_size
     proj = None
     if isinstance(feature_head, dict):
@@ -253,8 +255,12 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     elif feature_head:
         proj = {**feature_projection(encoder_run, model), "hold": int(hold)}
     elif plan_head:
-        with DemoFile(data) as demos:
-            proj = plan_projection(feats, demos, demos.names("train"), hold, plan_ridge, plan_space)
+        fit_on = plan_data or data
+        with DemoFile(fit_on) as demos:
+            if plan_data:
+                _check_plan_data(plan_data, demos, data)
+            fit_feats = _features(model, plan_data, hold, progress) if plan_data else feats
+            proj = plan_projection(fit_feats, demos, demos.names("train"), hold, plan_ridge, plan_space)
         proj = {**proj, "weight": torch.from_numpy(proj["weight"]), "bias": torch.from_numpy(proj["bias"]),
                 **({"relative_joints": True} if relative_joints else {})}
     elif hold:
@@ -286,6 +292,31 @@ def load_sequences(encoder_run: str, data: str, progress: bool = True, feature_h
     if not split["train"]:
         raise PbdcaeError(f"{data}: no training episodes")
     return record, nf, split
+
+
+def _features(model, data: str, hold: int, progress: bool) -> dict[str, np.ndarray]:
+    """{episode: (T, E)} of every episode of `data`: the oracle's towel state (model None), else the
+    encoder's features.  A held input reads the first `hold` frames only: the rest are extracted
+    never, and stand in as copies of the last of them (every reader holds them, golden.lstm.hold_rows)."""
+    if model is None:
+        with DemoFile(data) as demos:
+            return oracle.dataset_features(demos)
+    feats = extract(model, data, progress=progress, first=hold)
+    if hold:
+        with DemoFile(data) as demos:
+            feats = {n: np.concatenate([f, np.repeat(f[-1:], demos.episode(n).length - len(f), 0)])
+                     for n, f in feats.items()}
+    return feats
+
+
+def _check_plan_data(path: str, demos: DemoFile, data: str) -> None:
+    """plan_data's frames are the LSTM data's size (the encoder reads both) and it has training episodes."""
+    with DemoFile(data) as d:
+        if (demos.height, demos.width) != (d.height, d.width):
+            raise PbdcaeError(f"{path}: frames {demos.height}x{demos.width}, expected {d.height}x{d.width} as in "
+                              f"{data} (plan_data)")
+    if not demos.names("train"):
+        raise PbdcaeError(f"{path}: no training episodes to fit the plan read-out on (plan_data)")
 
 
 @torch.no_grad()
@@ -349,7 +380,7 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     check_run_start(s, ckpt, settings, RESUME_MUST_MATCH)
     encoder, nf, split = load_sequences(s.encoder, s.data, s.progress, s.feature_head, s.plan_head, s.plan_ridge,
                                         s.feature_hold, s.plan_teacher, s.plan_space, s.relative_joints,
-                                        s.teacher_misses)
+                                        s.teacher_misses, s.plan_data)
     if s.gripper_lead < 0:
         raise PbdcaeError(f"gripper_lead {s.gripper_lead}: expected >= 0 steps")
     train_seqs = [lead_closings(x, s.gripper_lead) for _, x in split["train"]]
