@@ -8,6 +8,7 @@ to the final integers.
 """
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -75,6 +76,20 @@ class Bundle:
     @property
     def feature_size(self) -> int:
         return int(self.layers[-1].out_shape[0])
+
+    def digest(self) -> str:
+        """What the encoder computes, in 20 hex digits: shapes, binary weights, thresholds and the host
+        affine (not `source`, which only says where it came from).  Two bundles with one digest give
+        the same features for every frame; caches and policies keyed on an encoder use it."""
+        h = hashlib.sha256(repr(tuple(self.input_shape)).encode())
+        for lay in self.layers:
+            h.update(repr((lay.name, lay.kind, tuple(lay.in_shape), tuple(lay.out_shape), lay.input,
+                           lay.output)).encode())
+            for a in (lay.weights, lay.thresholds):
+                h.update(b"-" if a is None else np.ascontiguousarray(a).tobytes())
+        for a in (self.affine_scale, self.affine_shift):
+            h.update(np.ascontiguousarray(a, np.float32).tobytes())
+        return h.hexdigest()[:20]
 
 
 # --------------------------------------------------------------------------- packing

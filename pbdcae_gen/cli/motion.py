@@ -44,6 +44,18 @@ def cmd_train_ensemble(args) -> None:
           f"units (block-diagonal; its prediction is the members' mean)")
 
 
+def cmd_train_readout(args) -> None:
+    from ..motion.readout import refit_readout   # lazy: it loads torch
+    check_output(args.output, [args.policy, args.data] + ([args.encoder] if args.encoder else []))
+    r = refit_readout(args.policy, args.data, args.output, encoder=args.encoder, ridge=args.plan_ridge,
+                      hold=args.feature_hold, force=args.force, progress=not args.quiet)
+    fit = ", ".join(f"{s} {f['episodes']} episodes: grasp {f['grasp_rms']} {f['unit']} RMS"
+                    + (f", fingertip {f['grasp_tip_cm_mean']} cm" if "grasp_tip_cm_mean" in f else "")
+                    for s, f in r["fit"].items() if f)
+    print(f"{args.output}: the plan read-out of {args.policy} refit on {r['train_episodes']} training episodes "
+          f"of {args.data} ({fit}); its LSTM unchanged (readout.json)")
+
+
 def cmd_train_dagger(args) -> None:
     from ..motion.dagger import DaggerSettings, run_dagger   # lazy: it loads torch
     check_output(args.output, [args.policy, args.data])
@@ -174,6 +186,23 @@ def register(groups: dict) -> None:
     p.add_argument("--seed", type=SEED, default=0)
     _run_flags(p)
     p.set_defaults(func=cmd_train_dagger)
+
+    p = tr.add_parser("readout", help="fit a plan-conditioned policy's read-out again, for another encoder or on "
+                                      "other recordings; its LSTM unchanged (a policy pack; docs/training.md)")
+    p.add_argument("--policy", required=True,
+                   help="a `train lstm --plan-head` run, an ensemble of them, or a policy pack/folder")
+    p.add_argument("--data", required=True, help="recordings whose training episodes the read-out is fit on")
+    p.add_argument("--encoder", default="",
+                   help="the encoder to read out (a bundle, checkpoint, DCAE run or policy pack; default: the "
+                        "policy's own; needed for an --encoder oracle run)")
+    p.add_argument("--plan-ridge", type=NONNEGATIVE, default=0.1,
+                   help="the read-out's ridge penalty against the mean squared error (train lstm's default)")
+    p.add_argument("--feature-hold", type=count(0, 100000), default=None,
+                   help="hold the read-out over the first K frames (default: the policy's own hold)")
+    p.add_argument("-o", "--output", required=True, help="the policy pack to write (bundle.pbb, host/, readout.json)")
+    p.add_argument("--force", action="store_true", help="replace an existing pack")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_train_readout)
 
     p = tr.add_parser("ensemble", help="merge LSTM runs of one encoder (seeds of one recipe) into one LSTM whose "
                                        "prediction is their mean; every runtime runs it unchanged")

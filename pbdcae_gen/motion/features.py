@@ -65,11 +65,50 @@ def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, pr
     first > 0: each episode's first `first` frames only ((min(first, T), features)): what an LSTM
     whose input is held from its first frames reads (golden.lstm.hold_rows), at a fraction of the
     cost (a float encoder in torch takes ~10 ms a frame on one core, 30 min for 190,000 frames)."""
+    bundle = model_to_bundle(model) if model.binary_encoder else None
+
+    def encoder():
+        if bundle is None:
+            return lambda frames: encode_frames(model, frames)
+        name, integers = integer_backend(model, bundle, backend)
+        return integers, name
+    return _extract(encoder, bundle, data, (model.cfg.height, model.cfg.width), model_hash(model), batch,
+                    check_frames, progress, cache, first)
+
+
+def extract_bundle(bundle, data: str, batch: int = 64, progress: bool = True, cache: bool = True,
+                   first: int = 0) -> dict[str, np.ndarray]:
+    """extract's features for an encoder known only by its bundle (a policy pack's, `train readout`):
+    the bit-packed CPU encoder where it builds, else golden; no torch model.  The features are those
+    the board's host computes from the FPGA's integers, bit for bit."""
+    def encoder():
+        try:
+            enc = integer_encoder("cpu", bundle, threads=max(1, min(4, os.cpu_count() or 1)))
+        except PbdcaeError:
+            return integer_encoder("golden", bundle).batch, None        # golden: nothing to check against
+        return enc.batch, "cpu"
+    return _extract(encoder, bundle, data, tuple(bundle.input_shape[:2]), "bundle-" + bundle.digest(), batch,
+                    8, progress, cache, first)
+
+
+def held_to_length(feats: dict[str, np.ndarray], demos: DemoFile, hold: int) -> dict[str, np.ndarray]:
+    """extract(..., first=hold)'s rows with each episode's last one repeated to the episode's length:
+    a held input never reads the later frames (golden.lstm.hold_rows holds the first `hold`), so they
+    stand in as copies.  hold 0: unchanged (every frame was read)."""
+    if not hold:
+        return feats
+    return {n: np.concatenate([f, np.repeat(f[-1:], demos.episode(n).length - len(f), 0)]) for n, f in feats.items()}
+
+
+def _extract(encoder, bundle, data: str, hw: tuple, encoder_key: str, batch: int, check_frames: int,
+             progress: bool, cache: bool, first: int) -> dict[str, np.ndarray]:
+    """The one extraction loop, its cache and its golden check.  encoder(): for a binary encoder
+    (integers of frames, the backend's name to check against golden or None), for a float one
+    frames -> features; called only when the cache has no entry."""
     if first < 0:
         raise PbdcaeError(f"first {first}: expected a frame count >= 0 (0: every frame)")
-    bundle = model_to_bundle(model) if model.binary_encoder else None
     st = os.stat(data)
-    key = hashlib.sha256((f"{model_hash(model)}:{os.path.realpath(data)}:{st.st_size}:{st.st_mtime_ns}"
+    key = hashlib.sha256((f"{encoder_key}:{os.path.realpath(data)}:{st.st_size}:{st.st_mtime_ns}"
                           + (f":first{first}" if first else "")).encode()).hexdigest()[:20]
     from ..common.native import cache_dir
     cache_path = os.path.join(cache_dir(), "features", f"{key}.npz")
@@ -80,26 +119,28 @@ def extract(model: PBDCAE, data: str, batch: int = 64, check_frames: int = 8, pr
         except Exception:                   # a damaged cache entry (zip, npy or OS errors): computed again
             pass
     out = {}
-    if bundle is not None:
-        name, integers = integer_backend(model, bundle, backend)
     with DemoFile(data) as demos:
-        if (demos.height, demos.width) != (model.cfg.height, model.cfg.width):
+        if (demos.height, demos.width) != tuple(hw):
             raise PbdcaeError(f"{data}: frames are {demos.height}x{demos.width}, the encoder expects "
-                              f"{model.cfg.height}x{model.cfg.width}")
-        if bundle is not None and check_frames > 0:
-            names = demos.names()
-            picks = [(names[i % len(names)], None) for i in range(check_frames)]
-            sample = np.stack([demos.frames(n, (demos.episode(n).length * (i + 1)) // (check_frames + 1))
-                               for i, (n, _) in enumerate(picks)])
-            check_against_golden(integers, bundle, sample, f"{data}: feature extraction", name)
+                              f"{hw[0]}x{hw[1]}")
+        if bundle is not None:
+            integers, name = encoder()
+            if name is not None and check_frames > 0:
+                names = demos.names()
+                sample = np.stack([demos.frames(names[i % len(names)],
+                                                (demos.episode(names[i % len(names)]).length * (i + 1))
+                                                // (check_frames + 1)) for i in range(check_frames)])
+                check_against_golden(integers, bundle, sample, f"{data}: feature extraction", name)
+            encode = lambda frames: features(bundle, integers(frames))        # noqa: E731
+        else:
+            encode = encoder()
         lengths = {e.name: min(e.length, first) if first else e.length for e in demos.episodes}
         bar = tqdm(total=sum(lengths.values()), desc="features", unit="frame", disable=not progress, leave=False)
         for e in demos.episodes:
             feats = []
             for i in range(0, lengths[e.name], batch):
                 frames = demos.frames(e.name, slice(i, min(i + batch, lengths[e.name])))
-                feats.append(features(bundle, integers(frames)) if bundle is not None
-                             else encode_frames(model, frames))
+                feats.append(encode(frames))
                 bar.update(len(frames))
             out[e.name] = np.concatenate(feats)
         bar.close()

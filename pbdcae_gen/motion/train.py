@@ -42,7 +42,7 @@ from ..vision.motion_head import PLAN_SPACES, episode_plan, miss_spans, step_pla
 from ..data.demofile import DemoFile
 from ..common.distributed import pick_device
 from ..common.errors import PbdcaeError
-from .features import extract
+from .features import extract, held_to_length
 from .plan_head import plan_projection
 from .losses import BinaryGripper, ChunkHead, motor_loss, multi_step_prediction, paper_losses
 from .visits import dagger_targets, load_visits, visit_files
@@ -302,11 +302,8 @@ def _features(model, data: str, hold: int, progress: bool) -> dict[str, np.ndarr
         with DemoFile(data) as demos:
             return oracle.dataset_features(demos)
     feats = extract(model, data, progress=progress, first=hold)
-    if hold:
-        with DemoFile(data) as demos:
-            feats = {n: np.concatenate([f, np.repeat(f[-1:], demos.episode(n).length - len(f), 0)])
-                     for n, f in feats.items()}
-    return feats
+    with DemoFile(data) as demos:
+        return held_to_length(feats, demos, hold)
 
 
 def _check_plan_data(path: str, demos: DemoFile, data: str) -> None:

@@ -14,8 +14,6 @@ loaded only by the torch backend: a bundle or project runs on the others without
 """
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 
 from golden import features
@@ -45,9 +43,7 @@ class _TorchIntegers(Encoder):
 
 def cached_project(bundle) -> str:
     """An HLS project for this encoder in the C-sim cache (generated once per bundle)."""
-    key = hashlib.sha256(b"".join(l.weights.tobytes() if l.weights is not None else b"" for l in bundle.layers)
-                         + b"".join(l.thresholds.tobytes() for l in bundle.layers if l.thresholds is not None)
-                         ).hexdigest()[:16]
+    key = bundle.digest()[:16]
     out = cache_dir() / "policy-projects" / key
     if not (out / "project.json").is_file():
         write_project(make_plan(bundle), str(out), "policy csim backend", force=True)
