@@ -115,6 +115,30 @@ VARIANTS = {
                          "plan stages), --backend torch, seed 0 (session 9)",
     "fp-plan-misses-s1": "the same, seed 1",
     "fp-plan-misses-ensemble2": "train ensemble of fp-plan-misses-s0 and -s1, --backend torch",
+    # session 11: the PB pack's recipe on the oracle (--encoder oracle --plan-head --feature-hold 1 --plan-teacher
+    # --teacher-misses), whose LSTMs are the PB seeds' bit for bit; and read-outs refit by `train readout`
+    "oracle-plan-s0": "oracle LSTM through pb-plan-misses-s0's recipe (--plan-head --feature-hold 1 --plan-teacher "
+                      "--teacher-misses: the plan read out of frame 0's towel state), seed 0 (session 11)",
+    "oracle-plan-s1": "the same, seed 1",
+    "oracle-plan-s2": "the same, seed 2",
+    "oracle-plan-s3": "the same, seed 3",
+    "oracle-plan-s4": "the same, seed 4",
+    "oracle-plan-s0-val": "oracle-plan-s0 on the validation scenes of seed 100",
+    "oracle-plan-s1-val": "oracle-plan-s1 on the validation scenes of seed 100",
+    "oracle-plan-s2-val": "oracle-plan-s2 on the validation scenes of seed 100",
+    "oracle-plan-s3-val": "oracle-plan-s3 on the validation scenes of seed 100",
+    "oracle-plan-s4-val": "oracle-plan-s4 on the validation scenes of seed 100",
+    "oracle-plan-ensemble5": "train ensemble of oracle-plan-s0 to -s4 (the LSTM of models/pb-vision, with the "
+                             "oracle's read-out)",
+    "oracle-plan-ensemble5-val": "oracle-plan-ensemble5 on the validation scenes of seed 100",
+    "oracle-plan-ensemble2": "train ensemble of oracle-plan-s0 and -s1",
+    "oracle-plan-ensemble2-val": "oracle-plan-ensemble2 on the validation scenes of seed 100",
+    "pb-readout-h1-val": "train readout --policy models/pb-vision --data many_rec.h5 (its own read-out, fit again), "
+                         "validation scenes of seed 100",
+    "pb-readout-h3-val": "the same with --feature-hold 3 (the read-out of frames 0-2 averaged)",
+    "pb-readout-h6-val": "the same with --feature-hold 6",
+    "pb-readout-r003-val": "the same as pb-readout-h1 with --plan-ridge 0.03",
+    "pb-readout-r03-val": "the same as pb-readout-h1 with --plan-ridge 0.3",
 }
 # diagnostics/<name>.json: summaries written by benchmarks/issue21/*.py (not product recipes)
 DIAGNOSTICS = {

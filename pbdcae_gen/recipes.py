@@ -20,7 +20,10 @@ the LSTM on the plan read out of the first frame (taught with the recorded plans
 first-step feature normalization and the gripper events weighted, trained with `members` seeds (6 at full scale), of which the `select` (4) that fold
 most on 50 validation scenes (rollout seed 100) are merged into one LSTM that predicts their
 mean (train ensemble --select; on the oracle 45/50 and 49/50 on two test scene sets, where the
-members fold 15-41/50 and all four seeds merged 36/50 and 42/50); it ends with the
+members fold 15-41/50 and all four seeds merged 36/50 and 42/50).  The oracle diagnostic is
+trained with the image LSTMs' own recipe, its plan read out of frame 0's towel state: with the
+recorded plans as teacher the LSTMs' weights do not depend on the encoder, so the oracle against
+PB measures the read-out alone (docs/reproduction.md, Issue 21 section 14).  It ends with the
 corner read-back on 2,000 new scenes and the best PB policy as a policy pack (policy/).
 All end with the same closed-loop test (50 new scenes) and the paper's open-loop test on the
 75-scene set's validation episodes.
@@ -166,8 +169,11 @@ def _vision(variants, scale: dict) -> list[Step]:
         steps += _ensemble(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{v}-plan --data {{d}}/many.h5 "
                            f"--epochs {{many_lstm_epochs}} --batch-size {{many_lstm_batch}} --val-every 5 "
                            f"{VISION_MOTION} {VISION_INPUT}", f"runs/{v}-lstm", scale, _backend(v))
+    # the oracle through the image LSTMs' own recipe, its plan read out of frame 0's towel state: with
+    # --plan-teacher their weights are the same (train readout), so oracle against PB is the read-out's cost
+    # alone (section 14: 48/50 and 49/50 merged, where section 8's oracle recipe gave 45/50)
     steps += _tests(variants, "runs/{v}-lstm", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}",
-                    VISION_MOTION, scale)
+                    f"{VISION_MOTION} {VISION_INPUT}", scale)
     steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}{stage}" for v in variants
                                                              for stage in ("", "-dense", "-plan"))
                       + " --data {d}/scenes.h5 --probe both -o {d}/readback", "readback/readback.json"))

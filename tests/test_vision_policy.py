@@ -441,6 +441,8 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     for k in range(3):                  # the ci scale's ensembles: 2 of 3 seeds kept by validation rollouts
         oracle_run = json.loads((out / "runs" / f"oracle-lstm-s{k}" / "run.json").read_text())
         assert oracle_run["event_weight"] == 4.0 and oracle_run["feature_norm"] == "first" and oracle_run["seed"] == k
+        # the oracle through the image LSTMs' recipe: only the read-out differs (train readout)
+        assert all(oracle_run[f] == pb_member[f] for f in ("plan_head", "plan_teacher", "teacher_misses", "feature_hold"))
     for v in ("oracle", "pb"):
         ens = torch.load(out / "runs" / f"{v}-lstm" / "lstm.pt", weights_only=True)
         kept = [os.path.basename(m["run"]) for m in ens["meta"]["members"]]
