@@ -73,6 +73,17 @@ def relative_rows(rows: np.ndarray, n_features: int, n_joints: int) -> np.ndarra
     return out
 
 
+def load_arrays(path: str) -> dict:
+    """A policy file's arrays as they are stored (LstmRuntime checks them)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise LstmFileError(f"{path}: no such file") from None
+    except Exception as exc:        # empty, truncated or foreign files fail in many ways
+        raise LstmFileError(f"{path}: not a readable .npz ({type(exc).__name__}: {exc})") from None
+
+
 class LstmRuntime:
     def __init__(self, arrays: dict, where: str = "lstm.npz"):
         try:
@@ -134,14 +145,7 @@ class LstmRuntime:
 
     @classmethod
     def load(cls, path: str) -> "LstmRuntime":
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise LstmFileError(f"{path}: no such file") from None
-        except Exception as exc:        # empty, truncated or foreign files fail in many ways
-            raise LstmFileError(f"{path}: not a readable .npz ({type(exc).__name__}: {exc})") from None
-        return cls(arrays, path)
+        return cls(load_arrays(path), path)
 
     def _check_shapes(self) -> None:
         d, h, nf = self.dim, self.hidden, int(self.info["features"])

@@ -132,6 +132,10 @@ OPTION_CASES = [
     ("dataflow", "{root}/policy", "--fifo-depth", "{v}"),
     ("csim", "{root}/policy", "--frames", "{v}"),
     ("bench", "cpu", "{root}/m.pbb", "--threads", "{v}", "--no-torch"),
+    ("train", "readout", "--policy", "{root}/policy", "--data", "{root}/demos.h5", "-o", "{out}", "--quiet",
+     "--plan-ridge", "{v}"),
+    ("train", "readout", "--policy", "{root}/policy", "--data", "{root}/demos.h5", "-o", "{out}", "--quiet",
+     "--feature-hold", "{v}"),
 ]
 
 
@@ -185,6 +189,11 @@ FILE_CASES = [
     ("policy/project.json", ("run", "--policy", "{fdir}", "--data", "{root}/demos.h5")),
     ("policy/host/lstm.npz", ("run", "--policy", "{fdir}", "--data", "{root}/demos.h5")),
     ("policy/bundle.pbb", ("run", "--policy", "{fdir}", "--data", "{root}/demos.h5", "--backend", "cpu")),
+    ("policy/host/lstm.npz", ("train", "readout", "--policy", "{fdir}", "--data", "{root}/demos.h5", "-o", "{out}",
+                              "--quiet")),
+    ("policy/bundle.pbb", ("train", "readout", "--policy", "{fdir}", "--data", "{root}/demos.h5", "-o", "{out}",
+                           "--quiet")),
+    ("demos.h5", ("train", "readout", "--policy", "{root}/policy", "--data", "{f}", "-o", "{out}", "--quiet")),
     ("run/run.json", ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{fdir}", "--preset", "tiny",
                       "--epochs", "2", "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet",
                       "--resume")),

@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 
+from golden.lstm import load_arrays
 from pbdcae_gen.artefacts import LSTM_RUN, identify, open_lstm_run
 
 READ_OUT = ("feature_proj_w", "feature_proj_b", "feature_scale", "feature_shift")
@@ -22,8 +23,7 @@ READ_OUT = ("feature_proj_w", "feature_proj_b", "feature_scale", "feature_shift"
 def arrays(path):
     if identify(path) == LSTM_RUN:
         return open_lstm_run(path).host_arrays()
-    with np.load(os.path.join(path, "host", "lstm.npz"), allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+    return load_arrays(os.path.join(path, "host", "lstm.npz"))
 
 
 a, b = arrays(sys.argv[1]), arrays(sys.argv[2])

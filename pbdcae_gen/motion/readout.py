@@ -23,7 +23,7 @@ import os
 
 import numpy as np
 
-from golden.lstm import LstmFileError, LstmRuntime, hold_rows
+from golden.lstm import LstmFileError, LstmRuntime, hold_rows, load_arrays
 
 from ..artefacts import LSTM_RUN, POLICY_FOLDER, POLICY_PACK, identify, open_encoder, open_lstm_run
 from ..common.errors import PbdcaeError
@@ -44,12 +44,10 @@ def _policy_arrays(policy: str) -> tuple[dict, object, str | None]:
     "yes", "no", or None where nothing records it) of a policy pack, policy folder or LSTM run."""
     kind = identify(policy)
     if kind in (POLICY_PACK, POLICY_FOLDER):
-        path = os.path.join(policy, "host", "lstm.npz")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise PbdcaeError(f"{path}: not a readable policy file ({type(exc).__name__}: {exc})") from None
+            arrays = load_arrays(os.path.join(policy, "host", "lstm.npz"))
+        except LstmFileError as exc:
+            raise PbdcaeError(str(exc)) from None
         return arrays, open_encoder(policy)[0], None
     if kind != LSTM_RUN:
         raise PbdcaeError(f"{policy}: expected a policy pack, an exported policy folder or a `train lstm` run "
