@@ -168,6 +168,17 @@ DIAGNOSTICS = {
     "plan_given_task_s0": "the same for pb-plan-task-s0 (its plan in task space; session 8)",
     "plan_given_relative_s0": "the same for pb-plan-relative-s0 (session 8)",
     "plan_given_misses_s0": "the same for pb-plan-misses-s0 (session 8)",
+    # session 11: benchmarks/issue21/hybrid_readout.py, models/pb-vision's LSTM on a plan whose given entries
+    # are the oracle's read-out (oracle_dims), the others the PB encoder's; validation scenes unless _test
+    "hybrid_grasp": "the grasp's 12 joints from the oracle's read-out",
+    "hybrid_release": "the release's 12 joints from the oracle's read-out",
+    "hybrid_rgrasp": "the right arm's 6 joints at the grasp from the oracle's read-out",
+    "hybrid_hroll": "the right hand's roll at the grasp and at the release (plan entries 5, 17) from the oracle's",
+    "hybrid_all": "all 24 from the oracle's read-out (the oracle ensemble of the same LSTM)",
+    "hybrid_hroll_test": "hybrid_hroll on the test scenes of seed 0",
+    "hybrid_grasp_test": "hybrid_grasp on the test scenes of seed 0",
+    "same_motion_model": "benchmarks/issue21/same_motion_model.py: models/pb-vision against the five oracle "
+                         "plan-recipe seeds merged and given the PB read-out by train readout",
 }
 # ensembles/<name>.json: benchmarks/issue21/ensemble.py's closed loop of the members' mean (the
 # same mean `train ensemble` builds into one LSTM), with the members' own rollouts beside it
