@@ -93,6 +93,26 @@ def test_a_refit_read_out_is_what_train_lstm_on_that_encoder_gives(setup, capsys
                  "--steps", "5", "-o", str(setup["root"] / "roll"), "--quiet"]) == 0
 
 
+def test_a_float_encoders_lstm_is_the_same_and_takes_a_binary_read_out(setup, tmp_path, capsys):
+    """An FP encoder's plan-teacher LSTM is the binary encoders' too; refit with --encoder B it is B's policy;
+    without --encoder it is refused (a float encoder has no bundle to read out)."""
+    enc = tmp_path / "fp"
+    train(TrainSettings(data=str(setup["data"]), output=str(enc), variant="fp", preset="tiny", epochs=1, batch_size=8,
+                        frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
+    run = tmp_path / "fp-lstm"
+    assert main(["train", "lstm", "--encoder", str(enc), "--data", str(setup["data"]), "-o", str(run)] + LSTM) == 0
+    fp, want = _host(run), _host(setup["runs"][1])
+    assert all(np.array_equal(fp[k], want[k]) for k in MOTION)
+    refit_readout(str(run), str(setup["data"]), str(tmp_path / "pack"), encoder=str(setup["encs"][1]), progress=False)
+    got = _pack(tmp_path / "pack")
+    assert all(np.array_equal(got[k], want[k]) for k in MOTION)
+    assert np.allclose(got["feature_proj_w"], want["feature_proj_w"], atol=1e-5)
+    capsys.readouterr()
+    assert main(["train", "readout", "--policy", str(run), "--data", str(setup["data"]), "-o", str(tmp_path / "no"),
+                 "--quiet"]) == 2
+    assert "has no binary encoder" in capsys.readouterr().err and not (tmp_path / "no").exists()
+
+
 def test_the_hold_is_the_read_outs_to_choose(setup, tmp_path):
     """--feature-hold K on the refit is train lstm --feature-hold K on that encoder: the plan-teacher LSTM never
     saw the hold in training.  The pack's runtime holds K frames."""
@@ -152,7 +172,7 @@ def test_bad_input_is_one_line_and_writes_nothing(setup, tmp_path, capsys):
     exists.mkdir()
     (exists / "keep.txt").write_text("mine")
     capsys.readouterr()
-    cases = ((plain, [], "reads no plan read-out"), (setup["oracle"], [], "has no image encoder"),
+    cases = ((plain, [], "reads no plan read-out"), (setup["oracle"], [], "has no binary encoder"),
              (setup["runs"][0], ["--data", str(wide)], "expects 23x21"),
              (setup["runs"][0], ["--data", str(val_only)], "no training episodes"),
              (setup["runs"][0], ["--encoder", str(tmp_path / "none.pbb")], "none.pbb"))

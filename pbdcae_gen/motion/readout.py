@@ -53,12 +53,8 @@ def _policy_arrays(policy: str) -> tuple[dict, object, str | None]:
         raise PbdcaeError(f"{policy}: expected a policy pack, an exported policy folder or a `train lstm` run "
                           f"(found a {kind})")
     run = open_lstm_run(policy)
-    bundle = None
-    if run.encoder is not None:
-        if not run.encoder.binary_encoder:
-            raise PbdcaeError(f"{policy}: trained on a float ({run.encoder.cfg.variant}) encoder; a read-out is "
-                              f"refit for a binary encoder's bundle")
-        bundle = open_encoder(run.encoder_path)[0]
+    # the oracle and a float encoder have no bundle: `encoder` must then name the one to read out
+    bundle = open_encoder(run.encoder_path)[0] if run.encoder is not None and run.encoder.binary_encoder else None
     return run.host_arrays(), bundle, _taught(policy, run.payload)
 
 
@@ -135,8 +131,8 @@ def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge:
     elif own is not None:
         bundle, enc_name = own, f"{policy}'s own encoder"
     else:
-        raise PbdcaeError(f"{policy}: trained with `encoder` oracle, it has no image encoder; give `encoder` (a "
-                          f"bundle, checkpoint, DCAE run or policy pack) to fit the read-out for")
+        raise PbdcaeError(f"{policy}: trained with `encoder` oracle or a float encoder, it has no binary encoder "
+                          f"to read out; give `encoder` (a bundle, checkpoint, DCAE run or policy pack)")
     if hold is None:
         hold = int(info.get("feature_hold", 0))
     if hold < 0:
