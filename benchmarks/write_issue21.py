@@ -175,6 +175,8 @@ DIAGNOSTICS = {
     "hybrid_rgrasp": "the right arm's 6 joints at the grasp from the oracle's read-out",
     "hybrid_hroll": "the right hand's roll at the grasp and at the release (plan entries 5, 17) from the oracle's",
     "hybrid_all": "all 24 from the oracle's read-out (the oracle ensemble of the same LSTM)",
+    "hybrid_hroll_grasp": "the right hand's roll at the grasp alone (entry 5) from the oracle's read-out",
+    "hybrid_hroll_release": "the right hand's roll at the release alone (entry 17) from the oracle's read-out",
     "hybrid_hroll_test": "hybrid_hroll on the test scenes of seed 0",
     "hybrid_grasp_test": "hybrid_grasp on the test scenes of seed 0",
     "same_motion_model": "benchmarks/issue21/same_motion_model.py: models/pb-vision against the five oracle "
