@@ -131,6 +131,8 @@ VARIANTS = {
     "oracle-plan-ensemble5": "train ensemble of oracle-plan-s0 to -s4 (the LSTM of models/pb-vision, with the "
                              "oracle's read-out)",
     "oracle-plan-ensemble5-val": "oracle-plan-ensemble5 on the validation scenes of seed 100",
+    "oracle-plan-ensemble5-scenes1": "oracle-plan-ensemble5 on a third scene set, the 50 scenes of rollout seed 1",
+    "pb-pack-scenes1": "models/pb-vision (the same LSTM with the PB read-out) on the 50 scenes of rollout seed 1",
     "oracle-plan-ensemble2": "train ensemble of oracle-plan-s0 and -s1",
     "oracle-plan-ensemble2-val": "oracle-plan-ensemble2 on the validation scenes of seed 100",
     "pb-readout-h1-val": "train readout --policy models/pb-vision --data many_rec.h5 (its own read-out, fit again), "
