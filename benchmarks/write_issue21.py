@@ -132,6 +132,8 @@ VARIANTS = {
                              "oracle's read-out)",
     "oracle-plan-ensemble5-val": "oracle-plan-ensemble5 on the validation scenes of seed 100",
     "oracle-plan-ensemble5-scenes1": "oracle-plan-ensemble5 on a third scene set, the 50 scenes of rollout seed 1",
+    "pb-readout-enc-q1-val": "train readout --policy models/pb-vision --encoder enc_q1 (training: enc_q1's; a PB encoder taught the plan from "
+                             "its first 10 frames beside the reconstruction, from scratch), validation scenes",
     "pb-pack-scenes1": "models/pb-vision (the same LSTM with the PB read-out) on the 50 scenes of rollout seed 1",
     "oracle-plan-ensemble2": "train ensemble of oracle-plan-s0 and -s1",
     "oracle-plan-ensemble2-val": "oracle-plan-ensemble2 on the validation scenes of seed 100",
