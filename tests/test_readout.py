@@ -87,6 +87,7 @@ def test_a_refit_read_out_is_what_train_lstm_on_that_encoder_gives(setup, capsys
         assert read_bundle(str(out / "bundle.pbb")).digest() == bundle.digest()
         rec = json.load(open(out / "readout.json"))
         assert rec["motion_model_taught_on_recorded_plans"] == "yes" and rec["fit"]["train"]["episodes"] >= 4
+        assert rec["train_episodes_without_plan"] == 0
         info = LstmRuntime.load(str(out / "host" / "lstm.npz")).info
         assert info["encoder_hash"] == bundle.digest() and "refit by `train readout`" in info["projection_source"]
     assert main(["rollout", "--policy", str(setup["root"] / "pack0"), "--backend", "cpu", "--episodes", "1",

@@ -166,8 +166,11 @@ def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge:
               "encoder_digest": bundle.digest(), "data": os.path.abspath(data), "plan_space": space, "feature_hold": hold,
               "ridge": ridge, "train_episodes": len(train_names), "val_episodes": len(val_names),
               "motion_model_taught_on_recorded_plans": taught, "fit": errors,
+              "train_episodes_without_plan": len(train_names) - (errors["train"] or {}).get("episodes", 0),
               "note": ("the LSTM is the source's; with --plan-teacher its weights do not depend on the encoder, so "
-                       "this is what `train lstm` on this encoder and data gives" if taught == "yes" else
+                       "this is what `train lstm` on this encoder and data gives, exactly where every training "
+                       "episode of its data recorded a grasp and a release (one that did not is taught the read-out)"
+                       if taught == "yes" else
                        "the source LSTM was trained on its own read-out (no --plan-teacher): this read-out is not "
                        "the one it learned from" if taught == "no" else
                        "a pack does not record how its LSTM was trained; the refit equals `train lstm` on this "
