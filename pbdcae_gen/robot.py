@@ -11,6 +11,7 @@ from __future__ import annotations
 ARM_JOINTS = ("shoulder_yaw", "shoulder_pitch", "elbow_pitch", "wrist_roll", "wrist_pitch", "hand_roll")
 JOINT_NAMES = tuple(f"r_{j}" for j in ARM_JOINTS) + tuple(f"l_{j}" for j in ARM_JOINTS)
 GRIPPER_NAME = "r_gripper"
+GRIPPER_HAND_ROLL = "r_hand_roll"   # the gripper hand's roll: the towel's yaw sets it at the grasp
 
 NUM_JOINTS = len(JOINT_NAMES)        # 12
 NUM_GRIPPERS = 1

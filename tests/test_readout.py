@@ -88,6 +88,10 @@ def test_a_refit_read_out_is_what_train_lstm_on_that_encoder_gives(setup, capsys
         rec = json.load(open(out / "readout.json"))
         assert rec["motion_model_taught_on_recorded_plans"] == "yes" and rec["fit"]["train"]["episodes"] >= 4
         assert rec["train_episodes_without_plan"] == 0
+        for part in ("grasp", "release"):           # the per-joint errors make up the part's RMS
+            per = np.array(list(rec["fit"]["train"]["joint_rms"][part].values()))
+            assert len(per) == 12 and np.isclose(np.sqrt(np.mean(per ** 2)), rec["fit"]["train"][f"{part}_rms"],
+                                                     atol=2e-3)
         info = LstmRuntime.load(str(out / "host" / "lstm.npz")).info
         assert info["encoder_hash"] == bundle.digest() and "refit by `train readout`" in info["projection_source"]
     assert main(["rollout", "--policy", str(setup["root"] / "pack0"), "--backend", "cpu", "--episodes", "1",

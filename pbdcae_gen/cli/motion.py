@@ -8,6 +8,7 @@ import time
 from ..common.atomic import output_folder
 from ..common.options import NONNEGATIVE, POSITIVE, SEED, THREADS, count, number
 from ..common.outputs import check_output
+from ..robot import GRIPPER_HAND_ROLL
 from ..runtime.gripper import RULES
 from ..vision.motion_head import PLAN_SPACES
 from .hardware import _refuse_existing
@@ -50,6 +51,7 @@ def cmd_train_readout(args) -> None:
     r = refit_readout(args.policy, args.data, args.output, encoder=args.encoder, ridge=args.plan_ridge,
                       hold=args.feature_hold, force=args.force, progress=not args.quiet)
     fit = ", ".join(f"{s} {f['episodes']} episodes: grasp {f['grasp_rms']} {f['unit']} RMS"
+                    + (f" (hand roll {f['joint_rms']['grasp'][GRIPPER_HAND_ROLL]})" if "joint_rms" in f else "")
                     + (f", fingertip {f['grasp_tip_cm_mean']} cm" if "grasp_tip_cm_mean" in f else "")
                     for s, f in r["fit"].items() if f)
     print(f"{args.output}: the plan read-out of {args.policy} refit on {r['train_episodes']} training episodes "

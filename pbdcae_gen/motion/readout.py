@@ -29,7 +29,7 @@ from ..artefacts import LSTM_RUN, POLICY_FOLDER, POLICY_PACK, identify, open_enc
 from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 from ..lstm.export import host_files
-from ..robot import NUM_JOINTS
+from ..robot import JOINT_NAMES, NUM_JOINTS
 from ..runtime.policy import write_policy_pack
 from ..synth.kinematics import forward
 from ..vision.motion_head import episode_plan
@@ -107,6 +107,11 @@ def _fit_errors(feats: dict, demos, names: list[str], proj: dict, space: str) ->
     out = {"episodes": len(e), "unit": "degree" if space == "joints" else "cm",
            "grasp_rms": round(float(np.sqrt(np.mean(e[:, :half] ** 2))), 3),
            "release_rms": round(float(np.sqrt(np.mean(e[:, half:] ** 2))), 3)}
+    if space == "joints":
+        # which joints the read-out misses (issue 21: the right hand's roll, i.e. the towel's yaw)
+        rms = np.sqrt(np.mean(e ** 2, axis=0))
+        out["joint_rms"] = {part: {JOINT_NAMES[j]: round(float(rms[k * half + j]), 3) for j in range(half)}
+                            for k, part in enumerate(("grasp", "release"))}
     if tip:
         out.update(grasp_tip_cm_mean=round(float(np.mean(tip)), 3), grasp_tip_cm_median=round(float(np.median(tip)), 3))
     return out
