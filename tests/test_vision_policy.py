@@ -306,6 +306,17 @@ def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(re
                         batch_size=8, frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1,
                         aux_weight=1.0, aux_target="plan", aux_frames=1))
     assert json.loads((tmp_path / "full" / "run.json").read_text())["aux_frames"] == 1
+    # --taught-frames-only: the full training's epochs are the taught frames alone (2 per planned episode)
+    assert main(["train", "dcae", "--variant", "pb", "--preset", "tiny", "--data", str(rec_demos), "--aux-weight",
+                 "1", "--aux-target", "plan", "--aux-frames", "2", "--taught-frames-only", "--batch-size", "2",
+                 "--epochs", "1", "--threads", "1", "--val-frames", "8", "--quiet", "-o", str(tmp_path / "taught")]) == 0
+    log = (tmp_path / "taught" / "log.csv").read_text().splitlines()
+    assert int(log[-1].split(",")[log[0].split(",").index("frames_seen")]) == 2 * n_plans
+    capsys.readouterr()
+    assert main(["train", "dcae", "--variant", "pb", "--preset", "tiny", "--data", str(rec_demos),
+                 "--taught-frames-only", "--epochs", "1", "--quiet", "-o", str(tmp_path / "untaught")]) == 2
+    assert "--taught-frames-only: needs aux_weight > 0" in capsys.readouterr().err
+    assert not (tmp_path / "untaught").exists()
 
 
 def test_encoder_with_motion_head_resumes_exactly_and_stays_golden_exact(rec_demos, tmp_path):

@@ -103,6 +103,9 @@ def register(groups: dict) -> None:
     p.add_argument("--aux-frames", type=count(0, 100000), default=0,
                    help="teach the motion head on each episode's first K frames only (0: every frame); with "
                         "--aux-target plan and K 1: the frame a --feature-hold 1 plan read-out sees")
+    p.add_argument("--taught-frames-only", action="store_true",
+                   help="with --aux-weight: train on the frames the motion head is taught only (with --aux-frames "
+                        "K, each episode's first K; the reconstruction then sees only those)")
     p.add_argument("--dense-only", action="store_true",
                    help="with --init-from and --aux-weight: train FC1/FC2 for the motion head alone, the "
                         "convolutions frozen (their outputs cached: a binary encoder's bits by the CPU encoder, a "

@@ -55,7 +55,7 @@ from ..synth.scene import Demonstrator
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from",
-                     "foreground_weight", "aux_weight", "aux_ahead", "aux_target", "aux_frames")
+                     "foreground_weight", "aux_weight", "aux_ahead", "aux_target", "aux_frames", "taught_frames_only")
 FOREGROUND_LEVELS = 20     # grey levels off the background that make a pixel foreground (sensor noise sigma <= 5)
 
 
@@ -107,6 +107,7 @@ class TrainSettings(RunSettings):
     aux_target: str = "next"         # ... whose first is at the next gripper change; "held": skipping misses;
                                      #     "plan": the episode's plan (held grasp and release joints)
     aux_frames: int = 0              # > 0: the head is taught on each episode's first this many steps only
+    taught_frames_only: bool = False  # True: sample only the frames the head is taught (reconstruction sees those only)
     dense_only: bool = False         # motion/dense_tune.py: the dense layers alone, convolutions frozen
 
 
@@ -160,6 +161,9 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
         raise PbdcaeError(f"aux_weight {s.aux_weight}: expected a finite number >= 0")
     if s.aux_ahead < 1:
         raise PbdcaeError(f"aux_ahead {s.aux_ahead}: expected a step count >= 1")
+    if s.taught_frames_only and not s.aux_weight > 0:
+        raise PbdcaeError(f"taught_frames_only True: needs aux_weight > 0 (the frames a motion head is taught), "
+                          f"got {s.aux_weight}")
     train_set = FrameDataset(s.data, "train", cfg.height, cfg.width)
     backgrounds = None
     if s.foreground_weight > 0:
@@ -174,6 +178,13 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
     params = list(model.parameters())
     if s.aux_weight > 0:
         per_episode = motion_targets(s.data, train_set.names, s.aux_ahead, s.aux_target, s.aux_frames)
+        if s.taught_frames_only:
+            # why: with --aux-frames K most frames teach the head nothing; the epochs then go to the
+            # frames a plan read-out sees, as the dense stage's do (motion/dense_tune.py)
+            train_set.restrict([bool(np.isfinite(per_episode[e][t, 0])) for e, t in train_set.index])
+            if len(train_set) // d.world < 2:
+                raise PbdcaeError(f"{s.data}: {len(train_set)} training frame(s) with a motion-head target "
+                                  f"(aux_target {s.aux_target!r}, aux_frames {s.aux_frames}); batch norm needs 2")
         mu, sd = target_normalization(per_episode)
         aux_targets = [torch.from_numpy(((e - mu) / sd).astype(np.float32)) for e in per_episode]
         aux = torch.nn.Linear(cfg.feature_size, len(mu)).to(d.device)
