@@ -30,7 +30,7 @@ from pbdcae_gen.lstm.export import policy_arrays
 from pbdcae_gen.synth.script import synthesize_episode
 from pbdcae_gen.vision.checkpoint import load_checkpoint
 from pbdcae_gen.vision.export import model_to_bundle
-from pbdcae_gen.vision.motion_head import episode_plan, gripper_changes
+from pbdcae_gen.vision.motion_head import episode_plan, gripper_changes, joint_weights, target_normalization
 from pbdcae_gen.vision.train import TrainSettings, motion_targets, train
 
 
@@ -317,6 +317,60 @@ def test_plan_target_is_the_episode_plan_and_aux_frames_keeps_the_first_steps(re
                  "--taught-frames-only", "--epochs", "1", "--quiet", "-o", str(tmp_path / "untaught")]) == 2
     assert "--taught-frames-only: needs aux_weight > 0" in capsys.readouterr().err
     assert not (tmp_path / "untaught").exists()
+
+
+def test_aux_joint_weight_weighs_the_named_joints_in_the_heads_loss(rec_demos, tmp_path, capsys):
+    """--aux-joint-weight NAME=W: both of the joint's target columns weigh W (scaled to a mean of 1),
+    through the normalization both trainers share; without it the normalization is unchanged; a
+    weighted dense stage trains other weights than an unweighted one; bad specs exit 2 naming the flag."""
+    w = joint_weights("r_hand_roll=4")
+    k = 5                                             # r_hand_roll: the right arm's sixth joint
+    assert w.shape == (24,) and w.mean() == pytest.approx(1.0)
+    assert w[k] == w[12 + k] == pytest.approx(4 * w[0]) and np.allclose(np.delete(w, [k, 12 + k]), w[0])
+    assert np.array_equal(joint_weights(""), np.ones(24))
+    with DemoFile(str(rec_demos)) as d:
+        names = d.names("train")
+    per_episode = motion_targets(str(rec_demos), names, 7, "plan", first=1)
+    mu, sd = target_normalization(per_episode)
+    mu_w, sd_w = target_normalization(per_episode, w)
+    assert np.array_equal(mu, mu_w) and np.allclose(sd_w * np.sqrt(w), sd)
+    # the head's plain MSE on the weighted normalization is the weighted MSE on the plain one
+    z = np.random.default_rng(0).normal(size=(4, 24))
+    t = np.stack([e[0] for e in per_episode if np.isfinite(e[0, 0])])[:4]
+    assert len(t) == 4
+    assert np.mean(((z - (t - mu) / sd_w)) ** 2) == pytest.approx(
+        np.mean(w * (z * sd_w / sd - (t - mu) / sd) ** 2))
+    for bad, why in (("r_hand_yaw=4", "NAME one of"), ("r_hand_roll", "NAME one of"), ("r_hand_roll=0", "> 0"),
+                     ("r_hand_roll=inf", "> 0"), ("r_hand_roll=x", "> 0")):
+        with pytest.raises(PbdcaeError, match=why):
+            joint_weights(bad)
+    start = tmp_path / "start"
+    train(TrainSettings(data=str(rec_demos), output=str(start), variant="pb", preset="tiny", epochs=1,
+                        batch_size=8, frames_per_epoch=32, val_frames=8, device="cpu", progress=False, threads=1))
+    dense = ["train", "dcae", "--variant", "pb", "--preset", "tiny", "--data", str(rec_demos), "--init-from",
+             str(start), "--aux-weight", "1", "--dense-only", "--aux-target", "plan", "--aux-frames", "2",
+             "--batch-size", "4", "--epochs", "1", "--threads", "1", "--quiet"]
+    assert main(dense + ["-o", str(tmp_path / "plain")]) == 0
+    assert main(dense + ["--aux-joint-weight", "r_hand_roll=8", "-o", str(tmp_path / "roll")]) == 0
+    assert json.loads((tmp_path / "roll" / "run.json").read_text())["aux_joint_weight"] == "r_hand_roll=8"
+    a, _ = load_checkpoint(str(tmp_path / "plain"))
+    b, _ = load_checkpoint(str(tmp_path / "roll"))
+    assert not torch.equal(a.state_dict()["fcs.0.weight"], b.state_dict()["fcs.0.weight"])
+    capsys.readouterr()
+    # a resume must keep the weights the run was trained with
+    assert main(dense + ["--aux-joint-weight", "r_hand_roll=2", "--resume", "--epochs", "1",
+                         "-o", str(tmp_path / "roll")]) == 2
+    assert "aux_joint_weight" in capsys.readouterr().err
+    for extra, why in ((["--aux-joint-weight", "elbow=2"], "--aux-joint-weight 'elbow=2': expected NAME=W"),
+                       (["--aux-joint-weight", "r_hand_roll=-1"], "expected a finite number > 0")):
+        assert main(dense + extra + ["-o", str(tmp_path / "bad")]) == 2
+        err = capsys.readouterr().err
+        assert why in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "bad").exists()
+    assert main(["train", "dcae", "--variant", "pb", "--preset", "tiny", "--data", str(rec_demos),
+                 "--aux-joint-weight", "r_hand_roll=4", "--epochs", "1", "--quiet", "-o", str(tmp_path / "nohead")]) == 2
+    assert "--aux-joint-weight 'r_hand_roll=4': needs aux_weight > 0" in capsys.readouterr().err
+    assert not (tmp_path / "nohead").exists()
 
 
 def test_encoder_with_motion_head_resumes_exactly_and_stays_golden_exact(rec_demos, tmp_path):

@@ -106,6 +106,9 @@ def register(groups: dict) -> None:
     p.add_argument("--taught-frames-only", action="store_true",
                    help="with --aux-weight: train on the frames the motion head is taught only (with --aux-frames "
                         "K, each episode's first K; the reconstruction then sees only those)")
+    p.add_argument("--aux-joint-weight", default="", metavar="NAME=W[,NAME=W]",
+                   help="with --aux-weight: the motion head's loss weighs these joints' degrees W times the "
+                        "others' (both halves of its target; e.g. r_hand_roll=4)")
     p.add_argument("--dense-only", action="store_true",
                    help="with --init-from and --aux-weight: train FC1/FC2 for the motion head alone, the "
                         "convolutions frozen (their outputs cached: a binary encoder's bits by the CPU encoder, a "

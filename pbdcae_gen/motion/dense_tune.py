@@ -44,7 +44,7 @@ from ..runtime.cpu_encoder import CpuEncoder
 from ..vision.checkpoint import load_checkpoint, save_checkpoint
 from ..vision.export import model_to_bundle
 from ..vision.model import frames_to_tensor
-from ..vision.motion_head import motion_targets, target_normalization
+from ..vision.motion_head import joint_weights, motion_targets, target_normalization
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "aux_loss", "lr", "epoch_s", "wall_s"]
 
@@ -101,7 +101,8 @@ def _as_input(cached: np.ndarray, n: int) -> torch.Tensor:
 
 
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch",
-                     "init_from", "aux_weight", "aux_ahead", "aux_target", "aux_frames", "dense_only")
+                     "init_from", "aux_weight", "aux_ahead", "aux_target", "aux_frames", "dense_only",
+                     "aux_joint_weight")
 
 
 def train_dense(s) -> dict:
@@ -122,6 +123,7 @@ def _train_dense(s) -> dict:
         raise PbdcaeError(f"aux_weight {s.aux_weight}: expected a finite number >= 0")
     if s.aux_ahead < 1:
         raise PbdcaeError(f"aux_ahead {s.aux_ahead}: expected a step count >= 1")
+    joint_weights(s.aux_joint_weight)                # its errors before any data is read
     if not s.init_from:
         raise PbdcaeError(f"init_from {s.init_from!r}: `dense_only` needs the run whose convolutions it keeps")
     if not s.aux_weight > 0:
@@ -141,7 +143,7 @@ def _train_dense(s) -> dict:
     if len(train_set) < 2:
         raise PbdcaeError(f"{s.data}: {len(train_set)} training frame(s) with a motion-head target "
                           f"(aux_target {s.aux_target!r}, aux_frames {s.aux_frames}); batch norm needs 2")
-    mu, sd = target_normalization(per_episode)
+    mu, sd = target_normalization(per_episode, joint_weights(s.aux_joint_weight) if s.aux_joint_weight else None)
     targets = torch.from_numpy(np.stack([(per_episode[e][t] - mu) / sd for e, t in train_set.index]).astype(np.float32))
     torch.manual_seed(s.seed)
     aux = torch.nn.Linear(model.cfg.feature_size, targets.shape[1])

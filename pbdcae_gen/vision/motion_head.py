@@ -6,7 +6,7 @@ import numpy as np
 
 from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
-from ..robot import NUM_JOINTS
+from ..robot import JOINT_NAMES, NUM_JOINTS
 from ..synth.kinematics import forward
 
 
@@ -137,11 +137,42 @@ def motion_targets(data: str, names: list[str], ahead: int, target: str = "next"
     return out
 
 
-def target_normalization(per_episode: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def joint_weights(spec: str) -> np.ndarray:
+    """(2 * joints,) loss weights of the motion head's targets from `aux_joint_weight` ("NAME=W,..."):
+    each named joint's two columns (both halves of the target) weigh W, the others 1, scaled to a mean
+    of 1 so that aux_weight keeps its meaning.  "" : all 1.  Why: the closed loop does not need every
+    joint of the plan alike; the right hand's roll at the grasp and the release carries half of what
+    the PB read-out costs (docs/reproduction.md, Issue 21 section 14)."""
+    w = np.ones(NUM_JOINTS)
+    for item in filter(None, (t.strip() for t in spec.split(","))):
+        name, eq, value = item.partition("=")
+        if not eq or name.strip() not in JOINT_NAMES:
+            raise PbdcaeError(f"aux_joint_weight {spec!r}: expected NAME=W[,NAME=W...] with NAME one of "
+                              f"{', '.join(JOINT_NAMES)}, got {item!r}")
+        try:
+            v = float(value)
+        except ValueError:
+            v = float("nan")
+        if not (v > 0 and np.isfinite(v)):
+            raise PbdcaeError(f"aux_joint_weight {spec!r}: {name.strip()}'s weight {value!r}: expected a finite "
+                              f"number > 0")
+        w[JOINT_NAMES.index(name.strip())] = v
+    w = np.concatenate([w, w])
+    return w / w.mean()
+
+
+def target_normalization(per_episode: list[np.ndarray], weights: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray]:
     """(mean, std) of the targets over all steps; each of the two groups of joints shares one
-    std (their RMS), so that the head's loss weighs degrees alike within a group."""
+    std (their RMS), so that the head's loss weighs degrees alike within a group.  weights
+    (joint_weights): a column's std is divided by the root of its weight, so that the head's plain
+    MSE on the normalized targets weighs that column's squared degrees W times (one place for both
+    trainers; without weights the normalization is what it always was, bit for bit)."""
     flat = np.concatenate(per_episode).astype(np.float64)
     flat = flat[np.isfinite(flat[:, 0])]             # steps without a target (motion_targets)
     half = flat.shape[1] // 2
     sd = np.array([np.sqrt(np.mean(flat[:, k * half:(k + 1) * half].std(0) ** 2)) for k in (0, 1)])
-    return flat.mean(0), np.maximum(np.repeat(sd, half), 1e-3)
+    sd = np.maximum(np.repeat(sd, half), 1e-3)
+    if weights is not None:
+        sd = sd / np.sqrt(weights)
+    return flat.mean(0), sd

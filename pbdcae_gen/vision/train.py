@@ -45,7 +45,7 @@ from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 from ..data.loader import FrameDataset, stack_frames
 from .metrics import psnr_db, reconstruct
-from .motion_head import motion_targets, target_normalization
+from .motion_head import joint_weights, motion_targets, target_normalization
 from .model import PBDCAE
 from ..common.runlog import EpochLog
 from ..common.training import (RunSettings, check_common_settings, checkpoint_replacing, cleanup_failed_start,
@@ -55,7 +55,8 @@ from ..synth.scene import Demonstrator
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from",
-                     "foreground_weight", "aux_weight", "aux_ahead", "aux_target", "aux_frames", "taught_frames_only")
+                     "foreground_weight", "aux_weight", "aux_ahead", "aux_target", "aux_frames", "taught_frames_only",
+                     "aux_joint_weight")
 FOREGROUND_LEVELS = 20     # grey levels off the background that make a pixel foreground (sensor noise sigma <= 5)
 
 
@@ -108,6 +109,7 @@ class TrainSettings(RunSettings):
                                      #     "plan": the episode's plan (held grasp and release joints)
     aux_frames: int = 0              # > 0: the head is taught on each episode's first this many steps only
     taught_frames_only: bool = False  # True: sample only the frames the head is taught (reconstruction sees those only)
+    aux_joint_weight: str = ""       # "NAME=W,...": the head's loss weighs those joints W times (joint_weights)
     dense_only: bool = False         # motion/dense_tune.py: the dense layers alone, convolutions frozen
 
 
@@ -161,6 +163,10 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
         raise PbdcaeError(f"aux_weight {s.aux_weight}: expected a finite number >= 0")
     if s.aux_ahead < 1:
         raise PbdcaeError(f"aux_ahead {s.aux_ahead}: expected a step count >= 1")
+    if s.aux_joint_weight and not s.aux_weight > 0:
+        raise PbdcaeError(f"aux_joint_weight {s.aux_joint_weight!r}: needs aux_weight > 0 (it weighs the motion "
+                          f"head's loss), got {s.aux_weight}")
+    joint_weights(s.aux_joint_weight)                # its errors before any data is read
     if s.taught_frames_only and not s.aux_weight > 0:
         raise PbdcaeError(f"taught_frames_only True: needs aux_weight > 0 (the frames a motion head is taught), "
                           f"got {s.aux_weight}")
@@ -185,7 +191,7 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
             if len(train_set) // d.world < 2:
                 raise PbdcaeError(f"{s.data}: {len(train_set)} training frame(s) with a motion-head target "
                                   f"(aux_target {s.aux_target!r}, aux_frames {s.aux_frames}); batch norm needs 2")
-        mu, sd = target_normalization(per_episode)
+        mu, sd = target_normalization(per_episode, joint_weights(s.aux_joint_weight) if s.aux_joint_weight else None)
         aux_targets = [torch.from_numpy(((e - mu) / sd).astype(np.float32)) for e in per_episode]
         aux = torch.nn.Linear(cfg.feature_size, len(mu)).to(d.device)
         params += list(aux.parameters())
