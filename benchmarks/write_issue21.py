@@ -241,12 +241,20 @@ def _summaries(folder, names):
 
 
 def _cpu():
+    """The CPU model, family/model numbers and widest vector ISA: "AMD EPYC" alone names Zen 2 and Zen 5 alike."""
+    info = {}
     try:
         with open("/proc/cpuinfo") as f:
-            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        model = platform.processor() or "unknown"
-    return f"{model}, {os.cpu_count()} cores, CPU only (no GPU lent)"
+            for line in f:
+                k, _, v = line.partition(":")
+                info.setdefault(k.strip(), v.strip())
+    except OSError:
+        pass
+    model = info.get("model name") or platform.processor() or "unknown"
+    flags = info.get("flags", "").split()
+    isa = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else ""
+    fam = f" (family {info['cpu family']}, model {info['model']}{', ' + isa if isa else ''})" if "cpu family" in info else ""
+    return f"{model}{fam}, {os.cpu_count()} cores, CPU only (no GPU lent)"
 
 
 def main():

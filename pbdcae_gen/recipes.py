@@ -13,9 +13,10 @@ still misses the grasp, because its 64 features barely hold the towel corner
 (docs/reproduction.md, "Issue 16").  'vision' is issue 21's: demonstrations with recoveries
 (a missed grasp reopened and retried), the encoder trained with a motion head beside the
 reconstruction (the joints at the next gripper change and 20 steps ahead, from the recording
-only), then its dense layers for the motion head alone (--dense-only, every variant: a binary
-encoder's convolution bits or a float one's values cached) on 3,000 short demonstrations,
-then for the episode's plan from each one's first frame (--aux-target plan --aux-frames 1),
+only), then the whole encoder taught the episode's plan from the first frames of 12,000 short
+demonstrations (--aux-target plan --aux-frames 1 --taught-frames-only, the reconstruction of
+those frames kept as a regulariser), then its dense layers for the plan alone on the same frames
+(--dense-only, every variant: a binary encoder's convolution bits or a float one's values cached),
 the LSTM on the plan read out of the first frame (taught with the recorded plans), with
 first-step feature normalization and the gripper events weighted, trained with `members` seeds (6 at full scale), of which the `select` (4) that fold
 most on 50 validation scenes (rollout seed 100) are merged into one LSTM that predicts their
@@ -64,14 +65,14 @@ SCALES = {
                  lstm_epochs=100, lstm_batch=8, many_lstm_epochs=40, many_lstm_batch=32,
                  rounds=2, dagger_episodes=50, dagger_epochs=10, roll_episodes=50, steps=480, threads=1,
                  recovery_rate=0.3, aux_weight=0.1, vis_epochs=2, vis_frames=12000, scenes=2000,
-                 dense_epochs=4, dense_frames=0, plan_epochs=120, short=3000, members=6, select=4),
+                 first=12000, first_val=50, cplan_epochs=3, cplan_batch=16, plan_epochs=20, members=6, select=4),
     "ci": dict(preset="tiny", episodes=6, length=40, many=9, many_val=3,
                dcae_epochs=1, dcae_frames=64, tune_epochs=1, tune_frames=64, dcae_batch=16,
                paper_dcae_epochs=1, paper_dcae_frames=64,
                lstm_epochs=2, lstm_batch=2, many_lstm_epochs=2, many_lstm_batch=4,
                rounds=1, dagger_episodes=2, dagger_epochs=1, roll_episodes=2, steps=30, threads=1,
                recovery_rate=0.5, aux_weight=0.1, vis_epochs=1, vis_frames=64, scenes=15,
-               dense_epochs=1, dense_frames=64, plan_epochs=1, short=6, members=3, select=2),
+               first=8, first_val=4, cplan_epochs=1, cplan_batch=4, plan_epochs=1, members=3, select=2),
 }
 
 _DCAE = ("train dcae --variant {v} --preset {preset} --batch-size {dcae_batch} --lr-schedule cosine --lr-min 1e-5 "
@@ -146,23 +147,26 @@ def _vision(variants, scale: dict) -> list[Step]:
                                       "--quiet", "many.h5"),
              Step("data-scenes", "data synth -o {d}/scenes.h5 --episodes {scenes} --val-every 5 --length 20 "
                                  "--seed 7 --preset {preset} --quiet", "scenes.h5"),
-             # many short demonstrations for the dense layers: 400 scenes let FC1 memorize them
-             Step("data-short", "data synth -o {d}/short.h5 --episodes {short} --val-every 50 --length 40 "
-                                "--seed 11 --preset {preset} --recovery-rate {recovery_rate} --quiet", "short.h5")]
+             # many first frames for the plan stages: each short demonstration teaches the plan once
+             Step("data-first", "data synth -o {d}/first.h5 --episodes {first} --val-every {first_val} --length 20 "
+                                "--seed 23 --preset {preset} --recovery-rate {recovery_rate} --quiet", "first.h5")]
     for v in variants:
         steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/many.h5 -o {d}/runs/" + v
                           + " --aux-weight {aux_weight} --epochs {vis_epochs} --frames-per-epoch {vis_frames}",
                           f"runs/{v}/model.pt", resumable=True))
-        # the dense layers for the motion head alone (motion/dense_tune.py: the convolutions frozen,
-        # their outputs cached), then taught the plan from each short demonstration's first frame, the
-        # one the LSTM's read-out sees (--feature-hold 1): pb frame-0 plan read-out 2.15 -> 1.61 cm (section 10)
-        steps.append(Step(f"dcae-{v}-dense", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/short.h5 "
-                          f"-o {{d}}/runs/{v}-dense --init-from {{d}}/runs/{v} --aux-weight 1 --dense-only "
-                          "--epochs {dense_epochs} --batch-size 256 --frames-per-epoch {dense_frames} "
+        # the whole encoder, convolutions included, taught the plan from each demonstration's first frame,
+        # the one the LSTM's read-out sees (--feature-hold 1), the reconstruction a regulariser on those
+        # frames (section 16: the 64 features hold the towel's yaw to 3.2 degrees where the dense layers
+        # alone left 4.7, the corner read-back 1.23 cm)
+        steps.append(Step(f"dcae-{v}-cplan", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/first.h5 "
+                          f"-o {{d}}/runs/{v}-cplan --init-from {{d}}/runs/{v} --aux-weight 1 --aux-target plan "
+                          "--aux-frames 1 --taught-frames-only --epochs {cplan_epochs} --batch-size {cplan_batch} --lr 5e-4 "
                           "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
-                          f"runs/{v}-dense/model.pt", resumable=True))
-        steps.append(Step(f"dcae-{v}-plan", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/short.h5 "
-                          f"-o {{d}}/runs/{v}-plan --init-from {{d}}/runs/{v}-dense --aux-weight 1 --dense-only "
+                          f"runs/{v}-cplan/model.pt", resumable=True))
+        # then its dense layers for the plan alone (motion/dense_tune.py: the convolutions frozen, their
+        # outputs cached): validation closed loop 43/50 -> 44/50 (section 16)
+        steps.append(Step(f"dcae-{v}-plan", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/first.h5 "
+                          f"-o {{d}}/runs/{v}-plan --init-from {{d}}/runs/{v}-cplan --aux-weight 1 --dense-only "
                           "--aux-target plan --aux-frames 1 --epochs {plan_epochs} --batch-size 64 "
                           "--lr-schedule cosine --lr-min 0 --threads {threads} --quiet",
                           f"runs/{v}-plan/model.pt", resumable=True))
@@ -175,7 +179,7 @@ def _vision(variants, scale: dict) -> list[Step]:
     steps += _tests(variants, "runs/{v}-lstm", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}",
                     f"{VISION_MOTION} {VISION_INPUT}", scale)
     steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}{stage}" for v in variants
-                                                             for stage in ("", "-dense", "-plan"))
+                                                             for stage in ("", "-cplan", "-plan"))
                       + " --data {d}/scenes.h5 --probe both -o {d}/readback", "readback/readback.json"))
     if "pb" in variants:
         steps.append(Step("policy", "export {d}/runs/pb-lstm --format policy -o {d}/policy", "policy/bundle.pbb"))
@@ -222,7 +226,7 @@ RECIPES = {"paper": _paper, "beyond-paper": _beyond, "vision": _vision}
 DESCRIPTIONS = {
     "paper": "the paper's recipe on 50 training scenes (docs/reproduction.md)",
     "beyond-paper": "issue 16: 400 training scenes, the encoder fine-tuned on them, DAgger with the scripted operator",
-    "vision": "issue 21: recoveries, the encoder with a motion head, the 4 of 6 LSTM seeds that fold most on validation scenes merged; read-back and a policy pack",
+    "vision": "issue 21: recoveries, the encoder taught the plan from 12,000 first frames, the 4 of 6 LSTM seeds that fold most on validation scenes merged; read-back and a policy pack",
 }
 
 

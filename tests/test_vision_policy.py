@@ -490,7 +490,7 @@ def test_policy_pack_rolls_out_exports_and_deploys(rec_demos, tmp_path, capsys):
 def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     out = tmp_path / "vision"
     names = [s.name for s, _ in steps_of("vision", "ci", str(out), ("pb",))]
-    assert names[:4] == ["data", "data-many", "data-scenes", "data-short"] and names[-2:] == ["readback", "policy"]
+    assert names[:4] == ["data", "data-many", "data-scenes", "data-first"] and names[-2:] == ["readback", "policy"]
     argv = dict(steps_of("vision", "ci", str(out), ("pb",)))
     assert main(["recipe", "run", "vision", "-o", str(out), "--scale", "ci", "--variants", "pb"]) == 0
     assert json.loads((out / "recipe.json").read_text())["done"] == names
@@ -498,11 +498,14 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
         assert any(bool(d.attrs(n)["recovery"]) for n in d.names())
     run = open_lstm_run(str(out / "runs" / "pb-lstm"))
     assert run.encoder_path.endswith("pb-plan/model.pt") and "projection" in run.payload["encoder"]
-    assert json.loads((out / "runs" / "pb-dense" / "run.json").read_text())["dense_only"] is True
+    cplan_run = json.loads((out / "runs" / "pb-cplan" / "run.json").read_text())
+    assert cplan_run["taught_frames_only"] is True and cplan_run["dense_only"] is False
+    assert cplan_run["init_from"].endswith("runs/pb") and cplan_run["data"].endswith("first.h5")
     pb_member = json.loads((out / "runs" / "pb-lstm-s0" / "run.json").read_text())
     assert pb_member["plan_teacher"] is True and pb_member["teacher_misses"] is True and pb_member["feature_hold"] == 1
     plan_run = json.loads((out / "runs" / "pb-plan" / "run.json").read_text())
-    assert plan_run["init_from"].endswith("pb-dense") and (plan_run["aux_target"], plan_run["aux_frames"]) == ("plan", 1)
+    assert plan_run["init_from"].endswith("pb-cplan") and (plan_run["aux_target"], plan_run["aux_frames"]) == ("plan", 1)
+    assert plan_run["dense_only"] is True
     for k in range(3):                  # the ci scale's ensembles: 2 of 3 seeds kept by validation rollouts
         oracle_run = json.loads((out / "runs" / f"oracle-lstm-s{k}" / "run.json").read_text())
         assert oracle_run["event_weight"] == 4.0 and oracle_run["feature_norm"] == "first" and oracle_run["seed"] == k
@@ -566,7 +569,7 @@ def test_dense_only_keeps_the_convolutions_resumes_exactly_and_stays_golden_exac
 def test_dense_only_trains_a_float_encoder_on_its_own_cached_convolutions(rec_demos, tmp_path):
     """fp: the cache is the float convolutions' last pool as float16 (what encode computes, to
     float16's rounding); the convolutions and decoder stay, FC1 learns, --resume is exact; the
-    vision recipe gives fp the same dense and plan stages as pb, on the torch backend."""
+    vision recipe gives fp the same plan stages as pb, on the torch backend."""
     a, _, _ = _dense_only_whole_and_resumed(rec_demos, tmp_path, "fp",
                                             ["--aux-target", "plan", "--aux-frames", "3", "--batch-size", "4"], 2)
     with DemoFile(str(rec_demos)) as d:
@@ -584,7 +587,9 @@ def test_dense_only_trains_a_float_encoder_on_its_own_cached_convolutions(rec_de
     assert np.allclose(cached.astype(np.float32), want, rtol=2 ** -10, atol=1e-6)
     names_fp = [s.name for s, _ in steps_of("vision", "ci", str(tmp_path / "v"), ("pb", "fp"))]
     steps = dict(steps_of("vision", "ci", str(tmp_path / "v"), ("pb", "fp")))
-    assert {"dcae-fp-dense", "dcae-fp-plan", "dcae-pb-dense", "dcae-pb-plan"} <= set(names_fp)
+    assert {"dcae-fp-cplan", "dcae-fp-plan", "dcae-pb-cplan", "dcae-pb-plan"} <= set(names_fp)
+    cplan = " ".join(next(a for s, a in steps.items() if s.name == "dcae-pb-cplan"))
+    assert "--taught-frames-only" in cplan and "first.h5" in cplan and "--dense-only" not in cplan
     fp_member = " ".join(next(a for s, a in steps.items() if s.name == "lstm-fp-s0"))
     assert "runs/fp-plan" in fp_member and "--teacher-misses" in fp_member
     assert "--backend torch" in " ".join(next(a for s, a in steps.items() if s.name == "rollout-fp"))
