@@ -440,6 +440,15 @@ def test_feature_head_projects_the_features_in_training_and_on_every_runtime(rec
     with np.load(pack / "host" / "lstm.npz") as z:
         arrays = dict(z)
     assert np.array_equal(arrays["feature_proj_w"], w)
+    # eval lstm takes the pack as the board runs it (golden runtime, the bundle's features): the
+    # run's open-loop test, to float32 rounding
+    assert main(["eval", "lstm", str(tmp_path / "lstm"), str(pack), "--data", str(rec_demos), "-o",
+                 str(tmp_path / "ev"), "--quiet"]) == 0
+    got = list(json.loads((tmp_path / "ev" / "lstm.json").read_text())["models"].values())
+    assert len(got) == 2 and got[0]["episodes"] == got[1]["episodes"] > 0 and got[0]["steps"] == got[1]["steps"]
+    assert got[1]["run"] == str(pack.resolve()) and got[0]["joint_rmse_deg"] > 0
+    assert got[1]["joint_rmse_deg"] == pytest.approx(got[0]["joint_rmse_deg"], rel=1e-3, abs=1e-3)
+    assert got[1]["gripper_rmse"] == pytest.approx(got[0]["gripper_rmse"], rel=1e-3, abs=1e-3)
     with pytest.raises(LstmFileError, match="'feature_proj_b' missing"):
         LstmRuntime({k: v for k, v in arrays.items() if k != "feature_proj_b"})
     capsys.readouterr()
@@ -479,6 +488,10 @@ def test_policy_pack_rolls_out_exports_and_deploys(rec_demos, tmp_path, capsys):
     assert (tmp_path / "hls" / "host" / "lstm.npz").read_bytes() == (pack / "host" / "lstm.npz").read_bytes()
     assert main(["deploy", str(tmp_path / "hls"), "-o", str(tmp_path / "dep"), "--no-bitstream"]) == 0
     capsys.readouterr()
+    # a residual head is tested from its run: the pack's open loop is refused, one line
+    assert main(["eval", "lstm", str(pack), "--data", str(rec_demos), "-o", str(tmp_path / "ev"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "residual head" in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "ev").exists()
     assert main(["export", str(enc), "-o", str(tmp_path / "p2"), "--format", "policy"]) == 2
     assert "needs a `train lstm` run" in capsys.readouterr().err and not (tmp_path / "p2").exists()
     assert main(["export", str(tmp_path / "lstm"), "-o", str(pack), "--format", "policy"]) == 2

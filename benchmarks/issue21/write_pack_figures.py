@@ -9,8 +9,8 @@ recipe layout does not describe.
 
 ROLL: rollout folders (rollouts.json; test: seed 0, val: seed 100, scenes1: seed 1); RUN: the encoder's
 training stages in order (run.json, log.csv); readback: an `eval readback -o` folder of the pack's
-encoder; yaw: benchmarks/issue21/yaw_probe.py's JSON; open-loop: benchmarks/issue21/pack_open_loop.py's
-(`joint_err_deg_vision.pb`).  Paths relative to DIR.
+encoder; yaw: benchmarks/issue21/yaw_probe.py's JSON; open-loop: an `eval lstm PACK --data demos.h5 -o DIR`
+folder (`joint_err_deg_vision.pb`).  Paths relative to DIR.
 """
 import argparse
 import json
@@ -30,7 +30,7 @@ def main():
     for name in ("study", "what", "test", "val", "scenes1", "stages", "readback"):
         ap.add_argument(f"--{name}", required=True)
     ap.add_argument("--yaw", default="")
-    ap.add_argument("--open-loop", default="", help="benchmarks/issue21/pack_open_loop.py's JSON")
+    ap.add_argument("--open-loop", default="", help="an `eval lstm PACK -o DIR` folder")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "..", "docs", "reproduction.json"))
     a = ap.parse_args()
     at = lambda p: os.path.join(a.study, p)        # noqa: E731
@@ -60,13 +60,12 @@ def main():
         new["before"] = {k: v for k, v in cr["pb"].items() if k != "before"}
     cr["pb"] = new
     if a.open_loop:
-        ol = _read(at(a.open_loop))
+        ol = next(iter(_read(at(os.path.join(a.open_loop, "lstm.json")))["models"].values()))
         je = top["joint_err_deg_vision"]
         old_pb = je.get("pb")
-        je["pb"] = {"joint_rmse_deg": ol["joint_rmse_deg"], "episodes": ol["episodes"],
-                    "run": os.path.relpath(ol["pack"], a.study), "how": "benchmarks/issue21/pack_open_loop.py "
-                    "(eval lstm's test for a policy pack; it gives the previous pack's run figure exactly)",
-                    "machine": _cpu()}
+        je["pb"] = {"joint_rmse_deg": ol["joint_rmse_deg"], "episodes": ol["episodes"], "run": ol["run"],
+                    "how": "eval lstm PACK (motion/evaluate.pack_open_loop: the test as the board runs the pack; "
+                    "it gives the previous pack's run figure to the last digit)", "machine": _cpu()}
         if old_pb:
             je["pb"]["before"] = {k: v for k, v in old_pb.items() if k != "before"}
         je.pop("note", None)

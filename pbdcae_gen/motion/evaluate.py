@@ -15,6 +15,9 @@ near the second.  On synthetic demonstrations a third figure estimates the
 floor: the error of the best possible prediction from t=1, which knows the
 scene but not the operator's later random timing (synth.floor).
 Writes lstm.json and joints.png (predicted vs recorded, one validation episode).
+A policy pack or exported policy folder is tested as the board runs it (pack_open_loop): its
+bundle's features of the first frame, its host projection and hold, its LSTM stepped by the golden
+runtime (numpy float32) with the normalized prediction fed back, as the torch test does for a run.
 """
 from __future__ import annotations
 
@@ -23,6 +26,9 @@ import os
 
 import numpy as np
 
+from golden.lstm import LstmFileError, LstmRuntime, load_arrays
+
+from ..artefacts import POLICY_FOLDER, POLICY_PACK, identify, open_encoder
 from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 from ..lstm.checkpoint import load_lstm
@@ -30,6 +36,7 @@ from ..common.atomic import save_figure_atomic, write_json_atomic
 from ..synth.floor import held, reproduces, scene_floor_sq
 from ..synth.script import NOMINAL_LENGTH
 from ..robot import JOINT_NAMES, NUM_JOINTS, gripper_index, joint_slice
+from .features import extract_bundle
 from .train import load_sequences, multi_step_joint_rmse
 
 FLOOR_REALIZATIONS = 32         # script draws per validation scene for the floor estimate
@@ -87,13 +94,20 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
     results, curves = {}, []
     recorded = None
     for r in runs:
-        model, norm, payload = load_lstm(r)
-        _, _, split = load_sequences(payload["encoder"]["run"], data, progress,
-                                     payload["encoder"].get("projection") or False)
-        nf = int(payload["dims"]["features"])
-        val = [x for _, x in split["val"]]
-        names = [n for n, _ in split["val"]]
-        rmse, preds = multi_step_joint_rmse(model, norm, val, nf)
+        if identify(r) in (POLICY_PACK, POLICY_FOLDER):
+            names, val, preds, nf, variant = pack_open_loop(r, data, progress)
+            rmse = math.sqrt(float(np.mean(np.concatenate([(p[1:, joint_slice(nf)].astype(np.float64)
+                                                            - s[1:, joint_slice(nf)]).ravel()
+                                                           for p, s in zip(preds, val)]) ** 2)))
+            payload = {"encoder": {"run": os.path.abspath(r), "variant": variant}, "meta": {}}
+        else:
+            model, norm, payload = load_lstm(r)
+            _, _, split = load_sequences(payload["encoder"]["run"], data, progress,
+                                         payload["encoder"].get("projection") or False)
+            nf = int(payload["dims"]["features"])
+            val = [x for _, x in split["val"]]
+            names = [n for n, _ in split["val"]]
+            rmse, preds = multi_step_joint_rmse(model, norm, val, nf)
         js = joint_slice(nf)
         mae = float(np.mean(np.concatenate([np.abs(p[1:, js] - s[1:, js]).ravel() for p, s in zip(preds, val)])))
         gi = gripper_index(nf)
@@ -126,6 +140,39 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
               f"{b['scene_floor_estimate']:.3f}")
     print(f"wrote {os.path.join(output, 'lstm.json')} and {os.path.join(output, 'joints.png')}")
     return out
+
+
+def pack_open_loop(pack: str, data: str, progress: bool = True):
+    """(validation names, recorded sequences [features, joints, gripper] with the pack's held
+    projection as features, predictions from x_1, the LSTM's feature count, the encoder variant) of a
+    policy pack or folder: x_1's features are the host's projection of frame 0's encoder features
+    (golden/lstm.py LstmRuntime.project), then each normalized prediction is fed back."""
+    try:
+        rt = LstmRuntime(load_arrays(os.path.join(pack, "host", "lstm.npz")), f"{pack}: host/lstm.npz")
+    except LstmFileError as exc:
+        raise PbdcaeError(str(exc)) from None
+    if rt.head is not None or rt.relative:
+        raise PbdcaeError(f"{pack}: host/lstm.npz has a residual head or relative joints; eval lstm tests those "
+                          f"from their `train lstm` run")
+    bundle, _ = open_encoder(pack)
+    feats = extract_bundle(bundle, data, progress=progress, first=1)
+    nf = int(rt.info["features"])
+    names, val, preds = [], [], []
+    with DemoFile(data) as demos:
+        for n in demos.names("val"):
+            j = np.asarray(demos.joints[n], np.float32)
+            g = np.asarray(demos.gripper[n], np.float32).reshape(len(j), -1)
+            rt.reset()
+            f = rt.project(feats[n][0])
+            seq = np.concatenate([np.broadcast_to(f, (len(j), nf)), j, g], axis=1)
+            z, out = (seq[0] - rt.mean) / rt.std, [seq[0]]
+            for _ in range(len(j) - 1):
+                z = rt.step_normalized(z)
+                out.append(z * rt.std + rt.mean)
+            names.append(n)
+            val.append(seq.astype(np.float64))
+            preds.append(np.stack(out).astype(np.float32))
+    return names, val, preds, nf, str(rt.info.get("encoder_variant", "pb"))
 
 
 def _figure(recorded, curves, path):
