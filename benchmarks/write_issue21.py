@@ -5,7 +5,8 @@ folders (nothing typed in).
 
 Expects under ROOT the layout of `pbdcae-gen recipe run vision -o ROOT` (docs/reproduction.md,
 "Issue 21"), whatever part of it exists:
-  runs/<v>/ (train dcae; runs/pb-dense, runs/pb-plan: its dense-only stages), runs/<v>-lstm/ and
+  runs/<v>/ (train dcae; runs/pb-cplan: the whole encoder taught the plan; runs/pb-plan: its dense-only
+  plan stage; runs/pb-dense: the dense stage of recipes before session 13), runs/<v>-lstm/ and
   runs/oracle-lstm/ (train lstm): log.csv, run.json
   rollouts/<v>/rollouts.json, rollouts/oracle/rollouts.json    closed loop, 50 new scenes
   readback/readback.json                                        eval readback on new scenes
@@ -203,7 +204,7 @@ RUN_KEYS = ("data", "epochs", "batch_size", "lr", "lr_schedule", "lr_min", "fram
             "event_window", "variant", "preset", "gripper_weight", "gripper_lead",
             "feature_weight", "binary_gripper", "chunk", "chunk_weight", "feature_head", "plan_head", "plan_ridge",
             "feature_hold", "plan_teacher", "plan_space", "relative_joints", "teacher_misses", "aux_target",
-            "aux_frames", "dense_only", "seed")
+            "aux_frames", "taught_frames_only", "aux_joint_weight", "dense_only", "seed")
 
 
 def _read(path):
@@ -275,7 +276,8 @@ def main():
             enc = None
             if v != "oracle":
                 enc = {"aux": _budget(os.path.join(runs, v))}
-                for key, stage in (("dense_only", f"{v}-dense"), ("dense_only_plan", f"{v}-plan")):
+                for key, stage in (("dense_only", f"{v}-dense"), ("plan", f"{v}-cplan"),
+                                   ("dense_only_plan", f"{v}-plan")):
                     if _budget(os.path.join(runs, stage)):
                         enc[key] = _budget(os.path.join(runs, stage))
             success[v] = {**_rollout(p, f"{v} policy of the vision recipe", _budget(lstm)), "encoder_training": enc}
