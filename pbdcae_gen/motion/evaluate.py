@@ -37,7 +37,7 @@ from ..synth.floor import held, reproduces, scene_floor_sq
 from ..synth.script import NOMINAL_LENGTH
 from ..robot import JOINT_NAMES, NUM_JOINTS, gripper_index, joint_slice
 from .features import extract_bundle
-from .train import load_sequences, multi_step_joint_rmse
+from .train import joint_rmse, load_sequences, multi_step_joint_rmse
 
 FLOOR_REALIZATIONS = 32         # script draws per validation scene for the floor estimate
 
@@ -96,9 +96,7 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
     for r in runs:
         if identify(r) in (POLICY_PACK, POLICY_FOLDER):
             names, val, preds, nf, variant = pack_open_loop(r, data, progress)
-            rmse = math.sqrt(float(np.mean(np.concatenate([(p[1:, joint_slice(nf)].astype(np.float64)
-                                                            - s[1:, joint_slice(nf)]).ravel()
-                                                           for p, s in zip(preds, val)]) ** 2)))
+            rmse = joint_rmse(preds, val, nf)
             payload = {"encoder": {"run": os.path.abspath(r), "variant": variant}, "meta": {}}
         else:
             model, norm, payload = load_lstm(r)

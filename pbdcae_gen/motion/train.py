@@ -323,16 +323,23 @@ def multi_step_joint_rmse(model: MotionLSTM, norm: Normalizer, seqs: list[np.nda
     Returns the RMSE (degrees) over the 12 joints and all predicted steps, and the
     denormalized predictions per sequence."""
     device = device or torch.device("cpu")
-    preds, sq, count = [], 0.0, 0
-    js = joint_slice(n_features)
+    preds = []
     for s in seqs:
         z0 = torch.from_numpy(norm.encode(s[:1])).to(device)
-        p = norm.decode(multi_step_prediction(model, z0, len(s))[0].cpu().numpy())
-        preds.append(p)
+        preds.append(norm.decode(multi_step_prediction(model, z0, len(s))[0].cpu().numpy()))
+    return joint_rmse(preds, seqs, n_features), preds
+
+
+def joint_rmse(preds: list[np.ndarray], seqs: list[np.ndarray], n_features: int) -> float:
+    """The paper's figure: RMS (degrees) over the 12 joints and all predicted steps (2..N) of the
+    predictions against the recorded sequences (eval lstm scores runs and policy packs with it)."""
+    sq, count = 0.0, 0
+    js = joint_slice(n_features)
+    for p, s in zip(preds, seqs):
         err = p[1:, js].astype(np.float64) - s[1:, js]
         sq += float(np.sum(err ** 2))
         count += err.size
-    return math.sqrt(sq / max(count, 1)), preds
+    return math.sqrt(sq / max(count, 1))
 
 
 def train_lstm(s: LstmSettings, stop_after_steps: int = 0) -> dict:
