@@ -10,6 +10,8 @@ that names the path and what was expected.
     policy-folder  an hls-project that also holds host/lstm.npz (export of an LSTM run)
     policy-pack    bundle.pbb + host/ without the HLS sources (export RUN --format policy): what
                    models/ ships; rollout and run take it, export turns it into a policy-folder
+    float-pack     encoder.pt (a float encoder's checkpoint) + host/: `train readout` of an fp
+                   encoder; rollout and run take it on the torch backend only (no hardware path)
 
 Torch is loaded only for checkpoints and runs (the imports marked so): bundles and projects open
 without it.
@@ -32,6 +34,8 @@ from .vision.config import ModelConfig
 
 BUNDLE, CHECKPOINT, DCAE_RUN, LSTM_RUN = "bundle", "checkpoint", "dcae-run", "lstm-run"
 HLS_PROJECT, POLICY_FOLDER, POLICY_PACK = "hls-project", "policy-folder", "policy-pack"
+FLOAT_PACK = "float-pack"
+FLOAT_PACK_ENCODER = "encoder.pt"
 EXPECTED = "a bundle (.pbb), a checkpoint (.pt), a `train dcae` or `train lstm` run folder, or an exported project"
 
 
@@ -52,6 +56,8 @@ def identify(path: str | Path) -> str:
             return POLICY_FOLDER if (p / "host" / "lstm.npz").is_file() else HLS_PROJECT
         if (p / "bundle.pbb").is_file() and (p / "host" / "lstm.npz").is_file():
             return POLICY_PACK
+        if (p / FLOAT_PACK_ENCODER).is_file() and (p / "host" / "lstm.npz").is_file():
+            return FLOAT_PACK
         if (p / "lstm.pt").is_file():
             return LSTM_RUN
         if (p / "model.pt").is_file():
@@ -78,6 +84,9 @@ def open_encoder(path: str | Path):
         return read_bundle(str(project_bundle_path(p))), f"{p.name}/bundle.pbb"
     if kind == LSTM_RUN:
         return open_encoder(lstm_encoder_path(p))
+    if kind == FLOAT_PACK:
+        raise PbdcaeError(f"{path}: a float policy pack ({FLOAT_PACK_ENCODER}: an fp encoder), which has no binary "
+                          f"encoder to export, report or run on hardware; it runs on the torch backend only")
     from .vision.checkpoint import load_checkpoint, resolve_model_path   # torch: checkpoints only
     from .vision.export import model_to_bundle
     ckpt = Path(resolve_model_path(str(p)))
@@ -95,6 +104,8 @@ def open_model_config(path: str | Path):
                                      where=f"{path}: source.preset_config"), bundle
     if kind == LSTM_RUN:
         return open_model_config(lstm_encoder_path(path))
+    if kind == FLOAT_PACK:
+        return open_model_config(Path(path) / FLOAT_PACK_ENCODER)
     from .vision.checkpoint import load_checkpoint   # torch: checkpoints only
     from .vision.export import model_to_bundle
     model, _ = load_checkpoint(str(path))

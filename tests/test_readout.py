@@ -10,13 +10,14 @@ import pytest
 
 from golden import read_bundle
 from golden.lstm import LstmRuntime
-from pbdcae_gen.artefacts import open_encoder, open_lstm_run
+from pbdcae_gen.artefacts import FLOAT_PACK, identify, open_encoder, open_lstm_run
 from pbdcae_gen.cli import main
 from pbdcae_gen.common.errors import PbdcaeError
 from pbdcae_gen.data.demofile import DemoFile
 from pbdcae_gen.data.synthesize import synthesize
 from pbdcae_gen.motion.features import extract, extract_bundle
 from pbdcae_gen.motion.readout import refit_readout
+from pbdcae_gen.runtime.policy import Policy
 from pbdcae_gen.vision.checkpoint import load_checkpoint
 from pbdcae_gen.vision.motion_head import episode_plan
 from pbdcae_gen.vision.train import TrainSettings, train
@@ -116,6 +117,44 @@ def test_a_float_encoders_lstm_is_the_same_and_takes_a_binary_read_out(setup, tm
     assert main(["train", "readout", "--policy", str(run), "--data", str(setup["data"]), "-o", str(tmp_path / "no"),
                  "--quiet"]) == 2
     assert "has no binary encoder" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    # the other way round: a binary encoder's LSTM given the float encoder's read-out is the fp run, as a
+    # float pack (encoder.pt + host/) that runs on torch only and has no hardware path
+    fpack = tmp_path / "fpack"
+    assert main(["train", "readout", "--policy", str(setup["runs"][0]), "--encoder", str(enc), "--data",
+                 str(setup["data"]), "-o", str(fpack), "--quiet"]) == 0
+    assert identify(str(fpack)) == FLOAT_PACK and not (fpack / "bundle.pbb").exists()
+    got = _pack(fpack)
+    for k in MOTION:
+        assert np.array_equal(got[k], fp[k]), k
+    for k in ("feature_proj_w", "feature_proj_b", "feature_scale", "feature_shift"):
+        assert np.allclose(got[k], fp[k], atol=1e-5), k
+    assert json.load(open(fpack / "readout.json"))["encoder_variant"] == "fp"
+    a, b = Policy.from_project(str(fpack), backend="torch"), Policy.from_run(str(run), backend="torch")
+    with DemoFile(str(setup["data"])) as d:
+        n = d.names("val")[0]
+        for t in range(6):       # the same policy step for step, to the projection's float rounding
+            j, g = d.joints[n][t], float(np.ravel(d.gripper[n][t])[0])
+            (ja, ga), (jb, gb) = a.step(d.frames(n, t), j, g), b.step(d.frames(n, t), j, g)
+            assert np.allclose(ja, jb, atol=1e-3) and abs(ga - gb) < 1e-4, t
+    assert main(["rollout", "--policy", str(fpack), "--backend", "torch", "--episodes", "1", "--steps", "5",
+                 "-o", str(tmp_path / "froll"), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["rollout", "--policy", str(fpack), "--backend", "cpu", "--episodes", "1", "--steps", "5",
+                 "-o", str(tmp_path / "no"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "float policy pack" in err and "backend torch only" in err and len(err.strip().splitlines()) == 1
+    assert main(["eval", "lstm", str(run), str(fpack), "--data", str(setup["data"]), "-o", str(tmp_path / "ev"),
+                 "--quiet"]) == 0              # the open-loop test of the pack is its run's
+    ev = list(json.load(open(tmp_path / "ev" / "lstm.json"))["models"].values())
+    assert abs(ev[0]["joint_rmse_deg"] - ev[1]["joint_rmse_deg"]) < 1e-2
+    capsys.readouterr()
+    assert main(["export", str(fpack), "-o", str(tmp_path / "nohls")]) == 2
+    err = capsys.readouterr().err
+    assert "no binary encoder" in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "nohls").exists()
+    (fpack / "encoder.pt").write_bytes(open(setup["encs"][0] / "model.pt", "rb").read())     # another encoder
+    assert main(["rollout", "--policy", str(fpack), "--backend", "torch", "--episodes", "1", "--steps", "5",
+                 "-o", str(tmp_path / "no"), "--quiet"]) == 2
+    assert "encoder_hash" in capsys.readouterr().err
 
 
 def test_the_hold_is_the_read_outs_to_choose(setup, tmp_path):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from ..artefacts import HLS_PROJECT, POLICY_FOLDER, POLICY_PACK, identify, open_encoder
+from ..artefacts import FLOAT_PACK, HLS_PROJECT, POLICY_FOLDER, POLICY_PACK, identify, open_encoder
 from ..common.atomic import output_folder
 from ..common.errors import PbdcaeError
 from ..common.options import CPU_ISAS, NONNEGATIVE, SEED, THREADS, count
@@ -28,7 +28,7 @@ def _policy(args):
     if args.threads:
         import torch   # lazy: torch
         torch.set_num_threads(args.threads)      # e.g. 1 per process when several run side by side
-    if identify(args.policy) in (HLS_PROJECT, POLICY_FOLDER, POLICY_PACK):
+    if identify(args.policy) in (HLS_PROJECT, POLICY_FOLDER, POLICY_PACK, FLOAT_PACK):
         pol = Policy.from_project(args.policy, backend=args.backend, color=args.color, isa=args.isa)
     else:
         pol = Policy.from_run(args.policy, backend=args.backend, color=args.color, isa=args.isa)

@@ -28,7 +28,7 @@ import numpy as np
 
 from golden.lstm import LstmFileError, LstmRuntime, load_arrays
 
-from ..artefacts import POLICY_FOLDER, POLICY_PACK, identify, open_encoder
+from ..artefacts import FLOAT_PACK, FLOAT_PACK_ENCODER, POLICY_FOLDER, POLICY_PACK, identify, open_encoder
 from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 from ..lstm.checkpoint import load_lstm
@@ -36,7 +36,8 @@ from ..common.atomic import save_figure_atomic, write_json_atomic
 from ..synth.floor import held, reproduces, scene_floor_sq
 from ..synth.script import NOMINAL_LENGTH
 from ..robot import JOINT_NAMES, NUM_JOINTS, gripper_index, joint_slice
-from .features import extract_bundle
+from ..vision.checkpoint import load_checkpoint
+from .features import extract, extract_bundle
 from .train import joint_rmse, load_sequences, multi_step_joint_rmse
 
 FLOOR_REALIZATIONS = 32         # script draws per validation scene for the floor estimate
@@ -94,7 +95,7 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
     results, curves = {}, []
     recorded = None
     for r in runs:
-        if identify(r) in (POLICY_PACK, POLICY_FOLDER):
+        if identify(r) in (POLICY_PACK, POLICY_FOLDER, FLOAT_PACK):
             names, val, preds, nf, variant = pack_open_loop(r, data, progress)
             rmse = joint_rmse(preds, val, nf)
             payload = {"encoder": {"run": os.path.abspath(r), "variant": variant}, "meta": {}}
@@ -143,7 +144,7 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
 def pack_open_loop(pack: str, data: str, progress: bool = True):
     """(validation names, recorded sequences [features, joints, gripper] with the pack's held
     projection as features, predictions from x_1, the LSTM's feature count, the encoder variant) of a
-    policy pack or folder: x_1's features are the host's projection of frame 0's encoder features
+    policy pack or folder (or a float pack: its encoder.pt on torch): x_1's features are the host's projection of frame 0's encoder features
     (golden/lstm.py LstmRuntime.project), then each normalized prediction is fed back."""
     try:
         rt = LstmRuntime(load_arrays(os.path.join(pack, "host", "lstm.npz")), f"{pack}: host/lstm.npz")
@@ -152,8 +153,10 @@ def pack_open_loop(pack: str, data: str, progress: bool = True):
     if rt.head is not None or rt.relative:
         raise PbdcaeError(f"{pack}: host/lstm.npz has a residual head or relative joints; eval lstm tests those "
                           f"from their `train lstm` run")
-    bundle, _ = open_encoder(pack)
-    feats = extract_bundle(bundle, data, progress=progress, first=1)
+    if identify(pack) == FLOAT_PACK:
+        feats = extract(load_checkpoint(os.path.join(pack, FLOAT_PACK_ENCODER))[0], data, progress=progress, first=1)
+    else:
+        feats = extract_bundle(open_encoder(pack)[0], data, progress=progress, first=1)
     nf = int(rt.info["features"])
     names, val, preds = [], [], []
     with DemoFile(data) as demos:

@@ -11,7 +11,8 @@ needs a new read-out and not new LSTMs: seconds of features and one solve instea
 seed.  An LSTM trained on a read-out instead (no --plan-teacher) learned that read-out's errors;
 a refit one is not what it learned from, and the result says so where the run records it.
 
-The result is a policy pack (bundle.pbb + host/, runtime/policy.py) whose host/lstm.npz is the
+The result is a policy pack (bundle.pbb + host/, runtime/policy.py), or for a float (fp) encoder a
+float pack (encoder.pt + host/, torch backend only: the same motion model without binarization) whose host/lstm.npz is the
 source's but for feature_proj_w, feature_proj_b (the new fit) and feature_scale, feature_shift (the
 new bundle's host affine), plus readout.json: the fit's error on the training and validation
 episodes.  From frames, joints and gripper only.
@@ -25,15 +26,17 @@ import numpy as np
 
 from golden.lstm import LstmFileError, LstmRuntime, hold_rows, load_arrays
 
-from ..artefacts import LSTM_RUN, POLICY_FOLDER, POLICY_PACK, identify, open_encoder, open_lstm_run
+from ..artefacts import (CHECKPOINT, DCAE_RUN, FLOAT_PACK, LSTM_RUN, POLICY_FOLDER, POLICY_PACK, identify, open_encoder,
+                         open_lstm_run)
 from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 from ..lstm.export import host_files
 from ..robot import JOINT_NAMES, NUM_JOINTS
-from ..runtime.policy import write_policy_pack
+from ..runtime.policy import write_float_pack, write_policy_pack
 from ..synth.kinematics import forward
+from ..vision.checkpoint import load_checkpoint, model_hash, resolve_model_path
 from ..vision.motion_head import episode_plan
-from .features import extract_bundle, held_to_length
+from .features import extract, extract_bundle, held_to_length
 from .plan_head import PLAN_OUTPUTS, PLAN_OUTPUTS_TASK, plan_projection
 
 PLAN_SOURCE = "plan head"       # how plan_projection's records begin (its "source")
@@ -43,12 +46,12 @@ def _policy_arrays(policy: str) -> tuple[dict, object, str | None]:
     """(host arrays, the policy's own bundle or None, whether its LSTM was taught on recorded plans:
     "yes", "no", or None where nothing records it) of a policy pack, policy folder or LSTM run."""
     kind = identify(policy)
-    if kind in (POLICY_PACK, POLICY_FOLDER):
+    if kind in (POLICY_PACK, POLICY_FOLDER, FLOAT_PACK):
         try:
             arrays = load_arrays(os.path.join(policy, "host", "lstm.npz"))
         except LstmFileError as exc:
             raise PbdcaeError(str(exc)) from None
-        return arrays, open_encoder(policy)[0], None
+        return arrays, None if kind == FLOAT_PACK else open_encoder(policy)[0], None
     if kind != LSTM_RUN:
         raise PbdcaeError(f"{policy}: expected a policy pack, an exported policy folder or a `train lstm` run "
                           f"(found a {kind})")
@@ -119,7 +122,7 @@ def _fit_errors(feats: dict, demos, names: list[str], proj: dict, space: str) ->
 
 def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge: float = 0.1, hold: int | None = None,
                   force: bool = False, progress: bool = True) -> dict:
-    """Writes the policy pack `output`: `policy`'s LSTM with its plan read-out fit again on the
+    """Writes the policy pack `output` (a float pack for an fp `encoder`): `policy`'s LSTM with its plan read-out fit again on the
     training episodes of `data`, from the features of `encoder` (a bundle, checkpoint, DCAE run or
     pack; default the policy's own encoder), held over `hold` frames (default the policy's hold; a
     plan-teacher LSTM never saw the hold in training, so it is the read-out's to choose).  Returns
@@ -131,10 +134,13 @@ def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge:
         raise PbdcaeError(str(exc)) from None
     info = json.loads(str(arrays["policy_json"]))
     space = _plan_space(info, arrays, policy)
-    if encoder:
-        bundle, enc_name = open_encoder(encoder)
+    model = _float_model(encoder) if encoder else None
+    if model is not None:
+        bundle = None
+    elif encoder:
+        bundle = open_encoder(encoder)[0]
     elif own is not None:
-        bundle, enc_name = own, f"{policy}'s own encoder"
+        bundle = own
     else:
         raise PbdcaeError(f"{policy}: trained with `encoder` oracle or a float encoder, it has no binary encoder "
                           f"to read out; give `encoder` (a bundle, checkpoint, DCAE run or policy pack)")
@@ -146,29 +152,38 @@ def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge:
         train_names, val_names = demos.names("train"), demos.names("val")
         if not train_names:
             raise PbdcaeError(f"{data}: no training episodes to fit the read-out on")
-        feats = held_to_length(extract_bundle(bundle, data, progress=progress, first=hold), demos, hold)
+        raw = (extract(model, data, progress=progress, first=hold) if model is not None
+               else extract_bundle(bundle, data, progress=progress, first=hold))
+        feats = held_to_length(raw, demos, hold)
         proj = plan_projection(feats, demos, train_names, hold, ridge, space)
         errors = {s: _fit_errors(feats, demos, names, proj, space)
                   for s, names in (("train", train_names), ("val", val_names))}
-    same_encoder = own is not None and own.digest() == bundle.digest()
+    if model is not None:         # a float encoder: its own host affine and hash, as `train lstm` records them
+        scale, shift = (t.numpy() for t in model.fcs[-1].host_affine())
+        (h, w), n_feat, digest = (model.cfg.height, model.cfg.width), model.cfg.feature_size, model_hash(model)
+        variant = model.cfg.variant
+    else:
+        scale, shift = bundle.affine_scale, bundle.affine_shift
+        (h, w), n_feat, digest = bundle.input_shape[:2], bundle.feature_size, bundle.digest()
+        variant = str(bundle.source.get("variant", "pb"))
+    same_encoder = own is not None and bundle is not None and own.digest() == digest
     new = dict(arrays)
     new["feature_proj_w"], new["feature_proj_b"] = proj["weight"], proj["bias"]
-    new["feature_scale"] = np.asarray(bundle.affine_scale, np.float32)
-    new["feature_shift"] = np.asarray(bundle.affine_shift, np.float32)
-    h, w = int(bundle.input_shape[0]), int(bundle.input_shape[1])
-    new_info = {**info, "input": {**info.get("input", {}), "height": h, "width": w},
-                "encoder_features": int(bundle.feature_size), "feature_hold": int(hold),
+    new["feature_scale"] = np.asarray(scale, np.float32)
+    new["feature_shift"] = np.asarray(shift, np.float32)
+    new_info = {**info, "input": {**info.get("input", {}), "height": int(h), "width": int(w)},
+                "encoder_features": int(n_feat), "feature_hold": int(hold),
                 "projection_source": f"{proj['source']}; refit by `train readout` on {os.path.basename(data)} "
                                      f"(the LSTM of {os.path.basename(os.path.normpath(policy))})"}
     if not same_encoder:            # a bundle has no torch hash: its digest (golden.Bundle.digest)
-        new_info.update(encoder_hash=bundle.digest(), encoder_variant=str(bundle.source.get("variant", "pb")))
+        new_info.update(encoder_hash=digest, encoder_variant=variant)
     new["policy_json"] = np.array(json.dumps(new_info))
     try:
         LstmRuntime(new, "refit read-out")
     except LstmFileError as exc:    # e.g. a bundle whose feature count the source's shapes cannot take
         raise PbdcaeError(f"{encoder or policy}: {exc}") from None
     record = {"policy": os.path.abspath(policy), "encoder": os.path.abspath(encoder) if encoder else "(the policy's own)",
-              "encoder_digest": bundle.digest(), "data": os.path.abspath(data), "plan_space": space, "feature_hold": hold,
+              "encoder_digest": digest, "encoder_variant": variant, "data": os.path.abspath(data), "plan_space": space, "feature_hold": hold,
               "ridge": ridge, "train_episodes": len(train_names), "val_episodes": len(val_names),
               "motion_model_taught_on_recorded_plans": taught, "fit": errors,
               "train_episodes_without_plan": len(train_names) - (errors["train"] or {}).get("episodes", 0),
@@ -181,5 +196,17 @@ def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge:
                        "a pack does not record how its LSTM was trained; the refit equals `train lstm` on this "
                        "encoder only if it was trained with --plan-teacher")}
     files = {**host_files(new), "readout.json": (json.dumps(record, indent=2) + "\n").encode()}
-    write_policy_pack(output, bundle, files, force=force)
+    if model is not None:
+        write_float_pack(output, resolve_model_path(encoder), files, force=force)
+    else:
+        write_policy_pack(output, bundle, files, force=force)
     return record
+
+
+def _float_model(encoder: str):
+    """The float (fp) encoder that `encoder` holds, in eval mode, or None where it is a binary one
+    (or a bundle, project or pack: open_encoder's to read)."""
+    if identify(encoder) not in (CHECKPOINT, DCAE_RUN):
+        return None
+    model, _ = load_checkpoint(encoder)
+    return None if model.binary_encoder else model

@@ -23,7 +23,8 @@ from golden import write_bundle
 from golden.lstm import LstmRuntime
 from pbdcae_board.loop import BoardPolicy
 
-from ..artefacts import POLICY_PACK, identify, open_encoder, open_lstm_run, open_project
+from ..artefacts import (FLOAT_PACK, FLOAT_PACK_ENCODER, POLICY_PACK, identify, open_encoder, open_lstm_run,
+                         open_project)
 from ..common.atomic import staged_dir
 from ..common.errors import PbdcaeError
 from ..data.preprocess import to_model_input
@@ -66,6 +67,34 @@ def write_policy_pack(out_dir: str, bundle, host: dict, force: bool = False) -> 
         write_bundle(bundle, os.path.join(tmp, "bundle.pbb"))
         for rel, data in {**host, "README.md": PACK_README.encode()}.items():
             os.makedirs(os.path.dirname(os.path.join(tmp, rel)), exist_ok=True)
+            with open(os.path.join(tmp, rel), "wb") as f:
+                f.write(data)
+    return out_dir
+
+
+FLOAT_PACK_README = """# pbdcae float policy pack
+
+encoder.pt (a float (fp) encoder's checkpoint: no binary weights, no hardware path) and host/lstm.npz +
+host/policy.json (the LSTM, golden/lstm.py), written by `train readout` for an fp encoder: the
+float twin of a policy pack, to measure what binarization costs with the same motion model.
+
+    pbdcae-gen rollout --policy THIS --backend torch --episodes 20
+"""
+
+
+def write_float_pack(out_dir: str, checkpoint: str, host: dict, force: bool = False) -> str:
+    """encoder.pt (the bytes of the float checkpoint `checkpoint`) + host/ (+ README.md) into out_dir,
+    staged and renamed like write_policy_pack."""
+    out = os.path.abspath(out_dir)
+    if os.path.lexists(out) and not force:
+        raise PbdcaeError(f"{out_dir}: already exists (use `force` to replace it)")
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise PbdcaeError(f"{out_dir}: exists and is not a folder")
+    with open(checkpoint, "rb") as f:
+        encoder = f.read()
+    with staged_dir(out, replace=force) as tmp:
+        for rel, data in {FLOAT_PACK_ENCODER: encoder, **host, "README.md": FLOAT_PACK_README.encode()}.items():
+            os.makedirs(os.path.dirname(os.path.join(tmp, rel)) or tmp, exist_ok=True)
             with open(os.path.join(tmp, rel), "wb") as f:
                 f.write(data)
     return out_dir
@@ -133,8 +162,12 @@ class Policy:
     @classmethod
     def from_project(cls, project: str, backend: str = "csim", color: str = "rgb", isa: str = "auto") -> "Policy":
         """From an exported folder: host/lstm.npz and the HLS project (golden via its bundle, csim via g++),
-        or a policy pack (bundle and host/ only; csim then builds the bundle's project in the cache)."""
-        pack = identify(project) == POLICY_PACK
+        or a policy pack (bundle and host/ only; csim then builds the bundle's project in the cache),
+        or a float pack (encoder.pt and host/; torch only)."""
+        kind = identify(project)
+        if kind == FLOAT_PACK:
+            return cls._from_float_pack(project, backend, color)
+        pack = kind == POLICY_PACK
         if not pack:
             open_project(project)
         host = os.path.join(project, "host", "lstm.npz")
@@ -153,6 +186,23 @@ class Policy:
                              bitstream=os.path.join(project, "bitstream", "pbdcae.bit"))
         h, w, _ = bundle.input_shape
         return cls(lstm, fn, (h, w), color, backend)
+
+    @classmethod
+    def _from_float_pack(cls, pack: str, backend: str, color: str) -> "Policy":
+        if backend != "torch":
+            raise PbdcaeError(f"backend {backend!r}: {pack} is a float policy pack (an fp encoder, no hardware "
+                              f"path); it runs on backend torch only")
+        from ..vision.checkpoint import load_checkpoint, model_hash   # torch: the float encoder
+        lstm = LstmRuntime.load(os.path.join(pack, "host", "lstm.npz"))
+        model, _ = load_checkpoint(os.path.join(pack, FLOAT_PACK_ENCODER))
+        if lstm.info.get("encoder_hash") != model_hash(model):
+            raise PbdcaeError(f"{pack}: host/policy.json encoder_hash {lstm.info.get('encoder_hash')!r} is not "
+                              f"{FLOAT_PACK_ENCODER}'s ({model_hash(model)}): encoder and LSTM from different packs")
+        if model.cfg.feature_size != lstm.encoder_features:
+            raise PbdcaeError(f"{pack}: {FLOAT_PACK_ENCODER} gives {model.cfg.feature_size} features, the LSTM "
+                              f"expects {lstm.encoder_features}")
+        fn = feature_encoder("torch", model=model)
+        return cls(lstm, fn, (model.cfg.height, model.cfg.width), color, backend)
 
     # ---------------------------------------------------------------- run
     def bind_scene(self, demo) -> None:
