@@ -144,8 +144,8 @@ def evaluate_lstm(runs: list[str], data: str, output: str, episode: int = 0, pro
 def pack_open_loop(pack: str, data: str, progress: bool = True):
     """(validation names, recorded sequences [features, joints, gripper] with the pack's held
     projection as features, predictions from x_1, the LSTM's feature count, the encoder variant) of a
-    policy pack or folder (or a float pack: its encoder.pt on torch): x_1's features are the host's projection of frame 0's encoder features
-    (golden/lstm.py LstmRuntime.project), then each normalized prediction is fed back."""
+    policy pack or folder (or a float pack: its encoder.pt on torch): x_1's features are the host's
+    projection of frame 0's encoder features (golden/lstm.py LstmRuntime.project), then open_loop."""
     try:
         rt = LstmRuntime(load_arrays(os.path.join(pack, "host", "lstm.npz")), f"{pack}: host/lstm.npz")
     except LstmFileError as exc:
@@ -157,23 +157,35 @@ def pack_open_loop(pack: str, data: str, progress: bool = True):
         feats = extract(load_checkpoint(os.path.join(pack, FLOAT_PACK_ENCODER))[0], data, progress=progress, first=1)
     else:
         feats = extract_bundle(open_encoder(pack)[0], data, progress=progress, first=1)
-    nf = int(rt.info["features"])
-    names, val, preds = [], [], []
+    first = {}
     with DemoFile(data) as demos:
         for n in demos.names("val"):
-            j = np.asarray(demos.joints[n], np.float32)
-            g = np.asarray(demos.gripper[n], np.float32).reshape(len(j), -1)
-            rt.reset()
-            f = rt.project(feats[n][0])
-            seq = np.concatenate([np.broadcast_to(f, (len(j), nf)), j, g], axis=1)
-            z, out = (seq[0] - rt.mean) / rt.std, [seq[0]]
-            for _ in range(len(j) - 1):
-                z = rt.step_normalized(z)
-                out.append(z * rt.std + rt.mean)
-            names.append(n)
-            val.append(seq.astype(np.float64))
-            preds.append(np.stack(out).astype(np.float32))
-    return names, val, preds, nf, str(rt.info.get("encoder_variant", "pb"))
+            rt.reset()              # the hold keeps an episode's state: each read-out from a fresh one
+            first[n] = rt.project(feats[n][0])
+        names, val, preds = open_loop(rt, demos, first)
+    return names, val, preds, int(rt.info["features"]), str(rt.info.get("encoder_variant", "pb"))
+
+
+def open_loop(rt: LstmRuntime, demos: DemoFile, first: dict[str, np.ndarray]):
+    """(names, recorded sequences [first[name] held, joints, gripper], predictions from x_1) of the
+    episodes named in `first`, whose value is the LSTM's feature input, held over the episode (a
+    pack's read-out of frame 0; benchmarks/issue21/open_loop_exact_plan.py gives the recorded plan):
+    each normalized prediction is fed back, as the paper's multi-step test does."""
+    nf = int(rt.info["features"])
+    names, val, preds = [], [], []
+    for n, f in first.items():
+        j = np.asarray(demos.joints[n], np.float32)
+        g = np.asarray(demos.gripper[n], np.float32).reshape(len(j), -1)
+        rt.reset()
+        seq = np.concatenate([np.broadcast_to(np.asarray(f, np.float32), (len(j), nf)), j, g], axis=1)
+        z, out = (seq[0] - rt.mean) / rt.std, [seq[0]]
+        for _ in range(len(j) - 1):
+            z = rt.step_normalized(z)
+            out.append(z * rt.std + rt.mean)
+        names.append(n)
+        val.append(seq.astype(np.float64))
+        preds.append(np.stack(out).astype(np.float32))
+    return names, val, preds
 
 
 def _figure(recorded, curves, path):
