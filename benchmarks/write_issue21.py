@@ -5,7 +5,7 @@ folders (nothing typed in).
 
 Expects under ROOT the layout of `pbdcae-gen recipe run vision -o ROOT` (docs/reproduction.md,
 "Issue 21"), whatever part of it exists:
-  runs/<v>/ (train dcae; runs/pb-cplan: the whole encoder taught the plan; runs/pb-plan: its dense-only
+  runs/<v>/ (train dcae; runs/pb-cplan, pb-cplan2: the whole encoder taught the plan, two rounds; runs/pb-plan: its dense-only
   plan stage; runs/pb-dense: the dense stage of recipes before session 13), runs/<v>-lstm/ and
   runs/oracle-lstm/ (train lstm): log.csv, run.json
   rollouts/<v>/rollouts.json, rollouts/oracle/rollouts.json    closed loop, 50 new scenes
@@ -276,7 +276,7 @@ def main():
             enc = None
             if v != "oracle":
                 enc = {"aux": _budget(os.path.join(runs, v))}
-                for key, stage in (("dense_only", f"{v}-dense"), ("plan", f"{v}-cplan"),
+                for key, stage in (("dense_only", f"{v}-dense"), ("plan", f"{v}-cplan"), ("plan2", f"{v}-cplan2"),
                                    ("dense_only_plan", f"{v}-plan")):
                     if _budget(os.path.join(runs, stage)):
                         enc[key] = _budget(os.path.join(runs, stage))

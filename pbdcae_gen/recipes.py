@@ -65,14 +65,16 @@ SCALES = {
                  lstm_epochs=100, lstm_batch=8, many_lstm_epochs=40, many_lstm_batch=32,
                  rounds=2, dagger_episodes=50, dagger_epochs=10, roll_episodes=50, steps=480, threads=1,
                  recovery_rate=0.3, aux_weight=0.1, vis_epochs=2, vis_frames=12000, scenes=2000,
-                 first=12000, first_val=50, cplan_epochs=3, cplan_batch=16, plan_epochs=20, members=6, select=4),
+                 first=12000, first_val=50, cplan_epochs=3, cplan_batch=16, cplan_lrs=(5e-4, 3e-4), plan_epochs=20,
+                 members=6, select=4),
     "ci": dict(preset="tiny", episodes=6, length=40, many=9, many_val=3,
                dcae_epochs=1, dcae_frames=64, tune_epochs=1, tune_frames=64, dcae_batch=16,
                paper_dcae_epochs=1, paper_dcae_frames=64,
                lstm_epochs=2, lstm_batch=2, many_lstm_epochs=2, many_lstm_batch=4,
                rounds=1, dagger_episodes=2, dagger_epochs=1, roll_episodes=2, steps=30, threads=1,
                recovery_rate=0.5, aux_weight=0.1, vis_epochs=1, vis_frames=64, scenes=15,
-               first=8, first_val=4, cplan_epochs=1, cplan_batch=4, plan_epochs=1, members=3, select=2),
+               first=8, first_val=4, cplan_epochs=1, cplan_batch=4, cplan_lrs=(5e-4, 3e-4), plan_epochs=1, members=3,
+               select=2),
 }
 
 _DCAE = ("train dcae --variant {v} --preset {preset} --batch-size {dcae_batch} --lr-schedule cosine --lr-min 1e-5 "
@@ -157,16 +159,21 @@ def _vision(variants, scale: dict) -> list[Step]:
         # the whole encoder, convolutions included, taught the plan from each demonstration's first frame,
         # the one the LSTM's read-out sees (--feature-hold 1), the reconstruction a regulariser on those
         # frames (section 16: the 64 features hold the towel's yaw to 3.2 degrees where the dense layers
-        # alone left 4.7, the corner read-back 1.23 cm)
-        steps.append(Step(f"dcae-{v}-cplan", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/first.h5 "
-                          f"-o {{d}}/runs/{v}-cplan --init-from {{d}}/runs/{v} --aux-weight 1 --aux-target plan "
-                          "--aux-frames 1 --taught-frames-only --epochs {cplan_epochs} --batch-size {cplan_batch} --lr 5e-4 "
-                          "--lr-schedule cosine --lr-min 1e-5 --threads {threads} --quiet",
-                          f"runs/{v}-cplan/model.pt", resumable=True))
+        # alone left 4.7, the corner read-back 1.23 cm); in rounds of cplan_epochs, each from the last at
+        # its own starting rate (section 17: a second round, 3e-4, took validation 44/50 -> 46/50)
+        prev = f"runs/{v}"
+        for k, lr in enumerate(scale["cplan_lrs"]):
+            name = f"{v}-cplan" + (str(k + 1) if k else "")
+            steps.append(Step(f"dcae-{name}", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/first.h5 "
+                              f"-o {{d}}/runs/{name} --init-from {{d}}/{prev} --aux-weight 1 --aux-target plan "
+                              "--aux-frames 1 --taught-frames-only --epochs {cplan_epochs} --batch-size {cplan_batch} "
+                              f"--lr {lr:g} --lr-schedule cosine --lr-min 1e-5 --threads {{threads}} --quiet",
+                              f"runs/{name}/model.pt", resumable=True))
+            prev = f"runs/{name}"
         # then its dense layers for the plan alone (motion/dense_tune.py: the convolutions frozen, their
         # outputs cached): validation closed loop 43/50 -> 44/50 (section 16)
         steps.append(Step(f"dcae-{v}-plan", f"train dcae --variant {v} --preset {{preset}} --data {{d}}/first.h5 "
-                          f"-o {{d}}/runs/{v}-plan --init-from {{d}}/runs/{v}-cplan --aux-weight 1 --dense-only "
+                          f"-o {{d}}/runs/{v}-plan --init-from {{d}}/{prev} --aux-weight 1 --dense-only "
                           "--aux-target plan --aux-frames 1 --epochs {plan_epochs} --batch-size 64 "
                           "--lr-schedule cosine --lr-min 0 --threads {threads} --quiet",
                           f"runs/{v}-plan/model.pt", resumable=True))
@@ -178,8 +185,9 @@ def _vision(variants, scale: dict) -> list[Step]:
     # alone (section 14: 48/50 and 49/50 merged, where section 8's oracle recipe gave 45/50)
     steps += _tests(variants, "runs/{v}-lstm", "many.h5", "{many_lstm_epochs}", "{many_lstm_batch}",
                     f"{VISION_MOTION} {VISION_INPUT}", scale)
+    cplans = [f"-cplan{k + 1 if k else ''}" for k in range(len(scale["cplan_lrs"]))]
     steps.append(Step("readback", "eval readback " + " ".join(f"{{d}}/runs/{v}{stage}" for v in variants
-                                                             for stage in ("", "-cplan", "-plan"))
+                                                             for stage in ("", *cplans, "-plan"))
                       + " --data {d}/scenes.h5 --probe both -o {d}/readback", "readback/readback.json"))
     if "pb" in variants:
         steps.append(Step("policy", "export {d}/runs/pb-lstm --format policy -o {d}/policy", "policy/bundle.pbb"))

@@ -516,8 +516,11 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     assert cplan_run["init_from"].endswith("runs/pb") and cplan_run["data"].endswith("first.h5")
     pb_member = json.loads((out / "runs" / "pb-lstm-s0" / "run.json").read_text())
     assert pb_member["plan_teacher"] is True and pb_member["teacher_misses"] is True and pb_member["feature_hold"] == 1
+    cplan2 = json.loads((out / "runs" / "pb-cplan2" / "run.json").read_text())   # its second round
+    assert cplan2["init_from"].endswith("runs/pb-cplan") and cplan2["lr"] == 3e-4 and cplan_run["lr"] == 5e-4
+    assert cplan2["taught_frames_only"] is True and cplan2["dense_only"] is False
     plan_run = json.loads((out / "runs" / "pb-plan" / "run.json").read_text())
-    assert plan_run["init_from"].endswith("pb-cplan") and (plan_run["aux_target"], plan_run["aux_frames"]) == ("plan", 1)
+    assert plan_run["init_from"].endswith("pb-cplan2") and (plan_run["aux_target"], plan_run["aux_frames"]) == ("plan", 1)
     assert plan_run["dense_only"] is True
     for k in range(3):                  # the ci scale's ensembles: 2 of 3 seeds kept by validation rollouts
         oracle_run = json.loads((out / "runs" / f"oracle-lstm-s{k}" / "run.json").read_text())
@@ -600,7 +603,8 @@ def test_dense_only_trains_a_float_encoder_on_its_own_cached_convolutions(rec_de
     assert np.allclose(cached.astype(np.float32), want, rtol=2 ** -10, atol=1e-6)
     names_fp = [s.name for s, _ in steps_of("vision", "ci", str(tmp_path / "v"), ("pb", "fp"))]
     steps = dict(steps_of("vision", "ci", str(tmp_path / "v"), ("pb", "fp")))
-    assert {"dcae-fp-cplan", "dcae-fp-plan", "dcae-pb-cplan", "dcae-pb-plan"} <= set(names_fp)
+    assert {"dcae-fp-cplan", "dcae-fp-cplan2", "dcae-fp-plan", "dcae-pb-cplan", "dcae-pb-cplan2",
+            "dcae-pb-plan"} <= set(names_fp)
     cplan = " ".join(next(a for s, a in steps.items() if s.name == "dcae-pb-cplan"))
     assert "--taught-frames-only" in cplan and "first.h5" in cplan and "--dense-only" not in cplan
     fp_member = " ".join(next(a for s, a in steps.items() if s.name == "lstm-fp-s0"))

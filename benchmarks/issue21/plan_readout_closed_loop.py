@@ -5,10 +5,14 @@ tip (synth/kinematics.py, the arm nearer the corner) is compared with the corner
 grasps (its hidden state: a diagnostic, not a recipe).  The grasp catches within 3.5 cm
 (synth/towel.py GRASP_RADIUS).
 
-    python benchmarks/issue21/plan_readout_closed_loop.py LSTM_RUN ROLLOUT_SEED N OUT.json
+    python benchmarks/issue21/plan_readout_closed_loop.py POLICY ROLLOUT_SEED N OUT.json [BACKEND]
+
+POLICY: a `train lstm` run, a policy pack or folder, or a float pack (BACKEND torch); BACKEND
+default cpu.
 """
 import json, sys, time
 import numpy as np, torch
+from pbdcae_gen.artefacts import LSTM_RUN, identify
 from pbdcae_gen.runtime.policy import Policy
 from pbdcae_gen.runtime.rollout import drive, rollout_seed
 from pbdcae_gen.synth import kinematics
@@ -18,8 +22,9 @@ from pbdcae_gen.synth.towel import GRASP_RADIUS
 
 torch.set_num_threads(1)
 run, seed, n, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+backend = sys.argv[5] if len(sys.argv) > 5 else "cpu"
 t0 = time.time()
-pol = Policy.from_run(run, "cpu")
+pol = Policy.from_run(run, backend) if identify(run) == LSTM_RUN else Policy.from_project(run, backend)
 AT = (1, 5, 12)
 errs = []
 for i in range(n):
@@ -33,7 +38,7 @@ for i in range(n):
                                  for s in "rl"))
     errs.append(row)
 e = np.array(errs)
-summary = {"run": run, "rollout_seed": seed, "scenes": n, "feature_hold": int(pol.loop.lstm.hold.k),
+summary = {"run": run, "backend": backend, "rollout_seed": seed, "scenes": n, "feature_hold": int(pol.loop.lstm.hold.k),
            "after_steps": list(AT), "mean_cm": e.mean(0).round(3).tolist(), "median_cm": np.median(e, 0).round(3).tolist(),
            "within_grasp_radius": (e < 100 * GRASP_RADIUS).mean(0).round(3).tolist(), "wall_s": round(time.time() - t0, 1)}
 json.dump(summary, open(out, "w"), indent=1)

@@ -2,10 +2,11 @@
 keys `rollout_success_vision.pb` and `corner_readback_cm_vision.pb`), read from its run folders
 (nothing typed in); the figures they replace move under the entry's "before".  For a pack made by
 `train readout` (the LSTM kept, a new encoder's read-out), which benchmarks/write_issue21.py's
-recipe layout does not describe.
+recipe layout does not describe.  --variant fp: the same for the float pack of the same recipe
+(`rollout_success_vision.fp`, ...; `train readout --encoder FP_RUN`).
 
-    python benchmarks/issue21/write_pack_figures.py --study DIR --what TEXT \
-        --test ROLL --val ROLL --scenes1 ROLL --stages RUN[,RUN...] --readback DIR [--yaw JSON] [--out JSON]
+    python benchmarks/issue21/write_pack_figures.py --study DIR --what TEXT [--variant pb|fp] \
+        --test ROLL --val ROLL [--scenes1 ROLL] --stages RUN[,RUN...] --readback DIR [--yaw JSON] [--out JSON]
 
 ROLL: rollout folders (rollouts.json; test: seed 0, val: seed 100, scenes1: seed 1); RUN: the encoder's
 training stages in order (run.json, log.csv); readback: an `eval readback -o` folder of the pack's
@@ -27,8 +28,10 @@ def _short(r):
 
 def main():
     ap = argparse.ArgumentParser()
-    for name in ("study", "what", "test", "val", "scenes1", "stages", "readback"):
+    for name in ("study", "what", "test", "val", "stages", "readback"):
         ap.add_argument(f"--{name}", required=True)
+    ap.add_argument("--scenes1", default="")
+    ap.add_argument("--variant", default="pb", choices=("pb", "fp"))
     ap.add_argument("--yaw", default="")
     ap.add_argument("--open-loop", default="", help="an `eval lstm PACK -o DIR` folder")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "..", "docs", "reproduction.json"))
@@ -37,15 +40,17 @@ def main():
     top = _read(a.out)
     test = _rollout(at(os.path.join(a.test, "rollouts.json")), a.what, None)
     test.pop("training")
+    v = a.variant
     entry = {**test,
              "validation": _short(_rollout(at(os.path.join(a.val, "rollouts.json")), "", None)),
-             "scenes1": _short(_rollout(at(os.path.join(a.scenes1, "rollouts.json")), "", None)),
+             **({"scenes1": _short(_rollout(at(os.path.join(a.scenes1, "rollouts.json")), "", None))}
+                if a.scenes1 else {}),
              "encoder_training": {os.path.basename(s): _budget(at(s)) for s in a.stages.split(",")},
              "machine": _cpu()}
-    old = top["rollout_success_vision"].get("pb")
+    old = top["rollout_success_vision"].get(v)
     if old:
-        entry["before"] = {k: v for k, v in old.items() if k != "before"}
-    top["rollout_success_vision"]["pb"] = entry
+        entry["before"] = {k: x for k, x in old.items() if k != "before"}
+    top["rollout_success_vision"][v] = entry
     rb = _read(at(os.path.join(a.readback, "readback.json")))
     mine = {r["probe"]: round(r["val_error_cm"], 3) for r in rb["results"]}
     cr = top["corner_readback_cm_vision"]
@@ -54,27 +59,27 @@ def main():
            "machine": _cpu()}
     if a.yaw:
         y = _read(at(a.yaw))
-        new["towel_yaw_probe_deg"] = {k: round(v["yaw_rms_deg"], 3) for k, v in y["layers"].items()}
+        new["towel_yaw_probe_deg"] = {k: round(x["yaw_rms_deg"], 3) for k, x in y["layers"].items()}
         new["towel_yaw_std_deg"] = round(y["yaw_std_deg"], 3)
-    if "pb" in cr:
-        new["before"] = {k: v for k, v in cr["pb"].items() if k != "before"}
-    cr["pb"] = new
+    if v in cr:
+        new["before"] = {k: x for k, x in cr[v].items() if k != "before"}
+    cr[v] = new
     if a.open_loop:
         ol = next(iter(_read(at(os.path.join(a.open_loop, "lstm.json")))["models"].values()))
         je = top["joint_err_deg_vision"]
-        old_pb = je.get("pb")
-        je["pb"] = {"joint_rmse_deg": ol["joint_rmse_deg"], "episodes": ol["episodes"], "run": ol["run"],
+        old_pb = je.get(v)
+        je[v] = {"joint_rmse_deg": ol["joint_rmse_deg"], "episodes": ol["episodes"], "run": ol["run"],
                     "how": "eval lstm PACK (motion/evaluate.pack_open_loop: the test as the board runs the pack; "
                     "it gives the previous pack's run figure to the last digit)", "machine": _cpu()}
         if old_pb:
-            je["pb"]["before"] = {k: v for k, v in old_pb.items() if k != "before"}
+            je[v]["before"] = {k: x for k, x in old_pb.items() if k != "before"}
         je.pop("note", None)
     with open(a.out, "w") as f:
         json.dump(top, f, indent=2)
         f.write("\n")
-    print(json.dumps({"rollout_success_vision.pb": {k: entry[k] for k in ("successes", "episodes", "validation",
-                                                                          "scenes1")},
-                      "corner_readback_cm_vision.pb": {k: v for k, v in new.items() if k != "before"}}, indent=1))
+    print(json.dumps({f"rollout_success_vision.{v}": {k: entry[k] for k in ("successes", "episodes", "validation",
+                                                                           "scenes1") if k in entry},
+                      f"corner_readback_cm_vision.{v}": {k: x for k, x in new.items() if k != "before"}}, indent=1))
 
 
 if __name__ == "__main__":
