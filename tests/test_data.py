@@ -46,6 +46,32 @@ def test_synthesis_is_deterministic_per_seed_and_seeds_differ():
     assert not np.array_equal(a["frames"][:10], c["frames"][:10])
 
 
+def test_hand_start_home_starts_where_a_rollout_does_and_changes_nothing_else(tmp_path):
+    """--hand-start home: frame 0 shows the home posture's hand roll (a rollout's Demonstrator.reset),
+    the hand turns during the first approach; the rest of the episode, the gripper and the fold are
+    the default's, which stays every earlier file's operator (the roll of the grasp from frame 0)."""
+    roll = JOINT_NAMES.index("r_hand_roll")
+    for seed in (3, 11):
+        a = synthesize_episode(31, 29, seed, length=120, recovery_rate=0.5)
+        b = synthesize_episode(31, 29, seed, length=120, recovery_rate=0.5, hand_start="home")
+        home = home_joints()           # what Demonstrator.reset puts the arms at
+        assert abs(b["joints"][0][roll] - home[roll]) < 2.0 < abs(a["joints"][0][roll] - home[roll])
+        k = int(np.argmax(a["joints"][:, roll] == b["joints"][:, roll]))     # the approach's end
+        assert 0 < k < len(a["joints"]) and np.array_equal(a["joints"][k:], b["joints"][k:])
+        assert np.array_equal(a["gripper"], b["gripper"]) and a["towel"]["success"] == b["towel"]["success"]
+        assert np.array_equal(np.delete(a["joints"], roll, 1), np.delete(b["joints"], roll, 1))
+        turn = np.diff(b["joints"][:k + 1, roll].astype(np.float64))      # turned smoothly, not jumped:
+        total = b["joints"][k, roll] - b["joints"][0, roll]                # min-jerk peaks at 1.875x the mean
+        assert np.max(np.abs(turn)) < 1.9 * abs(total) / k + 0.5 and np.all(turn * np.sign(total) > -0.5)
+    with pytest.raises(ValueError, match="hand_start"):
+        synthesize_episode(31, 29, 3, hand_start="elsewhere")
+    out = tmp_path / "home.h5"
+    assert main(["data", "synth", "-o", str(out), "--episodes", "2", "--size", "31x29", "--length", "40",
+                 "--hand-start", "home", "--quiet"]) == 0
+    with DemoFile(str(out)) as d:
+        assert {d.attrs(n)["hand_start"] for n in d.names()} == {"home"}
+
+
 def test_scripted_demonstrations_fold_the_towel():
     ok = [synthesize_episode(48, 48, seed=s)["towel"]["success"] for s in range(5)]
     assert all(ok)

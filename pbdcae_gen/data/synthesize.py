@@ -6,6 +6,9 @@ gives the paper's 50 / 25 split for 75 episodes, a larger one keeps more scenes 
 training (issue 16's many-scene recipe: 425 episodes, --val-every 17, 400 / 25).
 --recovery-rate P: in a fraction P of the episodes the operator misses its first grasp,
 reopens and retries (synth/script.py); each episode's attributes say whether it did.
+--hand-start home: the operator's hand starts at the home posture's roll and turns during the
+first approach, so frame 0 is the frame a rollout starts from (synth/script.py; attribute
+hand_start; the default "grasp" is every earlier file's operator).
 """
 from __future__ import annotations
 
@@ -24,18 +27,18 @@ def episode_seed(seed: int, index: int) -> int:
 
 def synthesize(path: str, episodes: int, seed: int, height: int = 142, width: int = 142,
                length: int = NOMINAL_LENGTH, progress: bool = True, force: bool = True,
-               val_every: int = 3, recovery_rate: float = 0.0) -> dict:
+               val_every: int = 3, recovery_rate: float = 0.0, hand_start: str = "grasp") -> dict:
     t0, frames, successes, recoveries = time.time(), 0, 0, 0
     with DemoWriter(path, height, width, force=force) as w:
         for i in tqdm(range(episodes), desc="synth", unit="ep", disable=not progress):
             s = episode_seed(seed, i)
-            ep = synthesize_episode(height, width, s, length, recovery_rate)
+            ep = synthesize_episode(height, width, s, length, recovery_rate, hand_start)
             w.add_episode(f"ep{i:04d}", ep["frames"], ep["joints"], ep["gripper"], rate_hz=RATE_HZ,
                           source="synthetic", robot="pbdcae-synth (Nextage-Open-like, 2x6 DoF)",
                           split="val" if i % val_every == val_every - 1 else "train", seed=s, script_length=length,
                           fold_success=bool(ep["towel"]["success"]),
                           fold_error_m=float(ep["towel"]["fold_error_m"]),
-                          recovery_rate=float(recovery_rate), recovery=bool(ep["recovery"]))
+                          recovery_rate=float(recovery_rate), recovery=bool(ep["recovery"]), hand_start=hand_start)
             frames += len(ep["frames"])
             successes += bool(ep["towel"]["success"])
             recoveries += bool(ep["recovery"])

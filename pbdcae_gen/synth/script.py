@@ -15,6 +15,15 @@ catch radius, so the closing grasps nothing; the operator then reopens, rises, m
 back over the true corner and grasps it, as a human operator retries.  Why: a policy
 trained only on clean grasps never saw a miss and closes once, then carries nothing
 (the oracle's failures of issue 16); these episodes show it what follows a miss.
+
+The hand's roll (`hand_start`, `data synth --hand-start`): "grasp", the default and every file
+before session 14, gives every step the roll of the grasp, the first one included, so a
+recording's frame 0 shows the hand already turned to the towel's yaw (+ the operator's noise)
+where a rollout starts at the home posture (Demonstrator.reset): an encoder can read the grasp's
+roll off the arm, and in the closed loop it is not there (benchmarks/issue21/frame0_shift.py: a
+float encoder's read-out errs 3.0 deg on recorded frames, 27 deg on the reset frame of the same
+scenes).  "home" starts at the home posture's roll and turns the hand during the first approach,
+with the same minimum-jerk profile, as an operator would; the rest of the episode is unchanged.
 """
 from __future__ import annotations
 
@@ -24,6 +33,8 @@ from .kinematics import inverse
 from .scene import HOME_TIP, Demonstrator, scene_towel
 
 NOMINAL_LENGTH = 440        # steps per episode (the paper: ~22k steps / 50 episodes)
+HAND_STARTS = ("grasp", "home")
+HOME_YAW_DEG = 90.0         # the right fingers' yaw at the home posture (scene.home_joints)
 RATE_HZ = 10.0
 MISS_OFFSET_M = (0.045, 0.065)   # a missed descent lands this far from the corner (catch radius 0.035)
 
@@ -61,10 +72,14 @@ def scripted_commands(demo: Demonstrator, rng: np.random.Generator, length: int 
 
 
 def scripted_plan(demo: Demonstrator, rng: np.random.Generator, length: int = NOMINAL_LENGTH,
-                  recovery_rate: float = 0.0, recovery_rng: np.random.Generator | None = None):
+                  recovery_rate: float = 0.0, recovery_rng: np.random.Generator | None = None,
+                  hand_start: str = "grasp"):
     """scripted_commands, and whether the first grasp missed and was retried: with probability
     recovery_rate, drawn from recovery_rng so that episodes without a recovery are the very
-    ones recovery_rate 0 gives."""
+    ones recovery_rate 0 gives.  hand_start: the module docstring's; "home" draws nothing more
+    from rng, so only the right hand's roll during the first approach differs."""
+    if hand_start not in HAND_STARTS:
+        raise ValueError(f"hand_start {hand_start!r}: expected one of {', '.join(HAND_STARTS)}")
     towel = demo.towel
     corners = towel.corners()
     k = grasp_corner_index(corners)
@@ -101,7 +116,8 @@ def scripted_plan(demo: Demonstrator, rng: np.random.Generator, length: int = NO
         miss = a + recovery_rng.uniform(*MISS_OFFSET_M) * np.array([np.cos(ang), np.sin(ang)])
     first = a if miss is None else miss
     above_first = np.array([*first, above_a[2]])
-    move(home, above_first, dur(90), 0.0)
+    approach = dur(90)
+    move(home, above_first, approach, 0.0)
     hesitate(above_first, 0.0)
     if miss is not None:
         at_miss = np.array([*miss, 0.008])
@@ -135,7 +151,11 @@ def scripted_plan(demo: Demonstrator, rng: np.random.Generator, length: int = NO
     tremor = _smooth_noise(rng, t, 3, 0.004, 6.0) * np.where(near & (path[:, 2] < 0.03), 0.3, 1.0)[:, None]
     path = path + tremor
     left = HOME_TIP["l"] + _smooth_noise(rng, t, 3, 0.012, 25.0)
-    joints = np.array([np.concatenate([inverse("r", p, yaw), inverse("l", q, 90.0)]) for p, q in zip(path, left)])
+    yaws = np.full(t, yaw)
+    if hand_start == "home":        # from the home roll to the grasp's along the first approach
+        yaws[:approach] = HOME_YAW_DEG + (yaw - HOME_YAW_DEG) * _min_jerk(approach)
+    joints = np.array([np.concatenate([inverse("r", p, y), inverse("l", q, 90.0)])
+                       for p, q, y in zip(path, left, yaws)])
     joints += _smooth_noise(rng, t, 12, 0.25, 4.0)
     return joints.astype(np.float32), np.array(grip, dtype=np.float32), miss is not None
 
@@ -144,13 +164,14 @@ RECOVERY_RNG_TAG = 0x2EC0
 
 
 def synthesize_episode(height: int, width: int, seed: int, length: int = NOMINAL_LENGTH,
-                       recovery_rate: float = 0.0) -> dict:
+                       recovery_rate: float = 0.0, hand_start: str = "grasp") -> dict:
     """One demonstration through the step API: frames (T, H, W, 3) uint8, joints (T, 12)
     float32 degrees, gripper (T, 1) float32, the final towel state, and whether the
     operator missed and retried its first grasp."""
     demo = Demonstrator(height, width, seed)
     joints, grip, recovered = scripted_plan(demo, np.random.default_rng([seed, 0x5C21]), length,
-                                                recovery_rate, np.random.default_rng([seed, RECOVERY_RNG_TAG]))
+                                                recovery_rate, np.random.default_rng([seed, RECOVERY_RNG_TAG]),
+                                                hand_start)
     frames = np.empty((len(joints), height, width, 3), dtype=np.uint8)
     for i, (j, g) in enumerate(zip(joints, grip)):
         frames[i] = demo.step(j, g)
