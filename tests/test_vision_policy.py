@@ -535,7 +535,7 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
         assert [os.path.basename(c["run"]) for c in sel["candidates"]] == [f"{v}-lstm-s{k}" for k in range(3)]
         assert ens["dims"]["hidden"] == 2 * ens["meta"]["member_hidden"]
     rb = json.loads((out / "readback" / "readback.json").read_text())
-    assert {r["probe"] for r in rb["results"]} == {"ridge", "mlp"} and len(rb["results"]) == 6     # 3 encoders x 2 probes
+    assert {r["probe"] for r in rb["results"]} == {"ridge", "mlp"} and len(rb["results"]) == 8     # 4 stages x 2 probes
     assert (out / "policy" / "bundle.pbb").is_file() and (out / "policy" / "host" / "lstm.npz").is_file()
     assert json.loads((out / "rollouts" / "pb" / "rollouts.json").read_text())["backend"] == "cpu"
     assert any("--aux-weight" in " ".join(a) for s, a in argv.items() if s.name == "dcae-pb")
