@@ -196,14 +196,14 @@ def register(groups: dict) -> None:
     p.add_argument("--data", required=True, help="recordings whose training episodes the read-out is fit on")
     p.add_argument("--encoder", default="",
                    help="the encoder to read out (a bundle, checkpoint, DCAE run or policy pack; a float (fp) one "
-                        "gives a float pack; default: the "
-                        "policy's own; needed for an --encoder oracle run)")
+                        "gives a float pack; default: the policy's own; needed for an --encoder oracle run)")
     p.add_argument("--plan-ridge", type=NONNEGATIVE, default=0.1,
                    help="the read-out's ridge penalty against the mean squared error (train lstm's default)")
     p.add_argument("--feature-hold", type=count(0, 100000), default=None,
                    help="hold the read-out over the first K frames (default: the policy's own hold)")
-    p.add_argument("-o", "--output", required=True, help="the policy pack to write (bundle.pbb, host/, readout.json; for a float "
-                   "encoder a float pack: encoder.pt, host/, readout.json, rollout on backend torch)")
+    p.add_argument("-o", "--output", required=True,
+                   help="the policy pack to write (bundle.pbb, host/, readout.json; for a float encoder a float "
+                        "pack: encoder.pt, host/, readout.json, rollout on backend torch)")
     p.add_argument("--force", action="store_true", help="replace an existing pack")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_train_readout)

@@ -11,9 +11,9 @@ needs a new read-out and not new LSTMs: seconds of features and one solve instea
 seed.  An LSTM trained on a read-out instead (no --plan-teacher) learned that read-out's errors;
 a refit one is not what it learned from, and the result says so where the run records it.
 
-The result is a policy pack (bundle.pbb + host/, runtime/policy.py), or for a float (fp) encoder a
-float pack (encoder.pt + host/, torch backend only: the same motion model without binarization) whose host/lstm.npz is the
-source's but for feature_proj_w, feature_proj_b (the new fit) and feature_scale, feature_shift (the
+The result is a policy pack (bundle.pbb + host/, runtime/policy.py), or for a float (fp) encoder
+a float pack (encoder.pt + host/, torch backend only: the same motion model without binarization),
+whose host/lstm.npz is the source's but for feature_proj_w, feature_proj_b (the new fit) and feature_scale, feature_shift (the
 new bundle's host affine), plus readout.json: the fit's error on the training and validation
 episodes.  From frames, joints and gripper only.
 """
@@ -26,8 +26,8 @@ import numpy as np
 
 from golden.lstm import LstmFileError, LstmRuntime, hold_rows, load_arrays
 
-from ..artefacts import (CHECKPOINT, DCAE_RUN, FLOAT_PACK, LSTM_RUN, POLICY_FOLDER, POLICY_PACK, identify, open_encoder,
-                         open_lstm_run)
+from ..artefacts import (CHECKPOINT, DCAE_RUN, FLOAT_PACK, LSTM_RUN, POLICY_FOLDER, POLICY_PACK, identify,
+                         open_encoder, open_lstm_run)
 from ..common.errors import PbdcaeError
 from ..data.demofile import DemoFile
 from ..lstm.export import host_files
@@ -122,8 +122,8 @@ def _fit_errors(feats: dict, demos, names: list[str], proj: dict, space: str) ->
 
 def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge: float = 0.1, hold: int | None = None,
                   force: bool = False, progress: bool = True) -> dict:
-    """Writes the policy pack `output` (a float pack for an fp `encoder`): `policy`'s LSTM with its plan read-out fit again on the
-    training episodes of `data`, from the features of `encoder` (a bundle, checkpoint, DCAE run or
+    """Writes the policy pack `output` (a float pack for an fp `encoder`): `policy`'s LSTM with its
+    plan read-out fit again on the training episodes of `data`, from the features of `encoder` (a bundle, checkpoint, DCAE run or
     pack; default the policy's own encoder), held over `hold` frames (default the policy's hold; a
     plan-teacher LSTM never saw the hold in training, so it is the read-out's to choose).  Returns
     readout.json's record."""
@@ -183,7 +183,8 @@ def refit_readout(policy: str, data: str, output: str, encoder: str = "", ridge:
     except LstmFileError as exc:    # e.g. a bundle whose feature count the source's shapes cannot take
         raise PbdcaeError(f"{encoder or policy}: {exc}") from None
     record = {"policy": os.path.abspath(policy), "encoder": os.path.abspath(encoder) if encoder else "(the policy's own)",
-              "encoder_digest": digest, "encoder_variant": variant, "data": os.path.abspath(data), "plan_space": space, "feature_hold": hold,
+              "encoder_digest": digest, "encoder_variant": variant, "data": os.path.abspath(data),
+              "plan_space": space, "feature_hold": hold,
               "ridge": ridge, "train_episodes": len(train_names), "val_episodes": len(val_names),
               "motion_model_taught_on_recorded_plans": taught, "fit": errors,
               "train_episodes_without_plan": len(train_names) - (errors["train"] or {}).get("episodes", 0),

@@ -58,15 +58,23 @@ def pack_host_files(pack: str) -> dict:
 
 def write_policy_pack(out_dir: str, bundle, host: dict, force: bool = False) -> str:
     """bundle.pbb + host/ (+ README.md) into out_dir, written beside it and renamed (never half-written)."""
+    return _write_pack(out_dir, host, PACK_README, force,
+                       lambda tmp: write_bundle(bundle, os.path.join(tmp, "bundle.pbb")))
+
+
+def _write_pack(out_dir: str, files: dict, readme: str, force: bool, fill=None) -> str:
+    """{relative path: bytes} + README.md into out_dir (fill(tmp) adds what is not bytes), staged and
+    renamed: the one writer of policy packs and float packs."""
     out = os.path.abspath(out_dir)
     if os.path.lexists(out) and not force:
         raise PbdcaeError(f"{out_dir}: already exists (use `force` to replace it)")
     if os.path.exists(out) and not os.path.isdir(out):
         raise PbdcaeError(f"{out_dir}: exists and is not a folder")
     with staged_dir(out, replace=force) as tmp:
-        write_bundle(bundle, os.path.join(tmp, "bundle.pbb"))
-        for rel, data in {**host, "README.md": PACK_README.encode()}.items():
-            os.makedirs(os.path.dirname(os.path.join(tmp, rel)), exist_ok=True)
+        if fill is not None:
+            fill(tmp)
+        for rel, data in {**files, "README.md": readme.encode()}.items():
+            os.makedirs(os.path.dirname(os.path.join(tmp, rel)) or tmp, exist_ok=True)
             with open(os.path.join(tmp, rel), "wb") as f:
                 f.write(data)
     return out_dir
@@ -85,19 +93,9 @@ float twin of a policy pack, to measure what binarization costs with the same mo
 def write_float_pack(out_dir: str, checkpoint: str, host: dict, force: bool = False) -> str:
     """encoder.pt (the bytes of the float checkpoint `checkpoint`) + host/ (+ README.md) into out_dir,
     staged and renamed like write_policy_pack."""
-    out = os.path.abspath(out_dir)
-    if os.path.lexists(out) and not force:
-        raise PbdcaeError(f"{out_dir}: already exists (use `force` to replace it)")
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise PbdcaeError(f"{out_dir}: exists and is not a folder")
     with open(checkpoint, "rb") as f:
         encoder = f.read()
-    with staged_dir(out, replace=force) as tmp:
-        for rel, data in {FLOAT_PACK_ENCODER: encoder, **host, "README.md": FLOAT_PACK_README.encode()}.items():
-            os.makedirs(os.path.dirname(os.path.join(tmp, rel)) or tmp, exist_ok=True)
-            with open(os.path.join(tmp, rel), "wb") as f:
-                f.write(data)
-    return out_dir
+    return _write_pack(out_dir, {FLOAT_PACK_ENCODER: encoder, **host}, FLOAT_PACK_README, force)
 
 
 def _check_lstm_fits(where: str, bundle, lstm: LstmRuntime) -> None:
