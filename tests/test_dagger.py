@@ -13,7 +13,7 @@ from pbdcae_gen.common.errors import PbdcaeError
 from pbdcae_gen.data.demofile import DemoFile
 from pbdcae_gen.data.synthesize import synthesize
 from pbdcae_gen.synth import oracle
-from pbdcae_gen.motion.dagger import DaggerSettings, run_dagger
+from pbdcae_gen.motion.dagger import DaggerSettings, operator_hand_start, run_dagger
 from pbdcae_gen.motion.visits import dagger_targets, load_visits, visit_files
 from pbdcae_gen.synth.scene import scene_towel
 from pbdcae_gen.motion.train import LstmSettings, train_lstm
@@ -53,6 +53,34 @@ def test_expert_gives_the_operator_its_own_commands_back(recorded):
             was = closed
             cmd, g = expert.label(joints[t], grip[t], towel)
             assert np.array_equal(cmd, joints[t + 1]) and g == grip[t + 1], (seed, t)
+
+
+def test_the_expert_is_the_operator_of_the_file_its_hand_start_included(tmp_path, recorded):
+    """On a `--hand-start home` file the expert (hand_start="home") gives the recorded commands back
+    exactly, where the default operator's plan differs from the first step; DAgger takes the hand
+    start from the demonstration file and refuses a file that mixes two operators."""
+    data = tmp_path / "home.h5"
+    synthesize(str(data), 3, seed=4, height=23, width=21, length=60, progress=False, hand_start="home")
+    for seed, length, joints, grip in _episodes(data):
+        expert = ScriptedExpert(seed, length, hand_start="home")
+        assert np.array_equal(expert.plan, joints) and np.array_equal(expert.grip, grip)
+        assert not np.array_equal(ScriptedExpert(seed, length).plan[0], joints[0])
+        towel = scene_towel(seed)
+        was = False
+        for t in range(len(joints) - 1):
+            closed = grip[t] >= 0.5
+            towel.update(both_arms(joints[t].astype(np.float64))["r"]["tip"], closed, was)
+            was = closed
+            cmd, g = expert.label(joints[t], grip[t], towel)
+            assert np.array_equal(cmd, joints[t + 1]) and g == grip[t + 1], (seed, t)
+    assert operator_hand_start(str(data)) == "home" and operator_hand_start(str(recorded[1])) == "grasp"
+    with pytest.raises(PbdcaeError, match="hand_start 'sideways'"):
+        ScriptedExpert(4, 60, hand_start="sideways")
+    import h5py
+    with h5py.File(data, "r+") as f:
+        f["episodes"]["ep0001"].attrs["hand_start"] = "grasp"
+    with pytest.raises(PbdcaeError, match=r"home\.h5: episodes' hand_start \['grasp', 'home'\]: expected one of"):
+        operator_hand_start(str(data))
 
 
 def _closed_loop(seed, perturb, steps=480):

@@ -297,6 +297,15 @@ def test_scene_floor_regenerates_synthetic_scenes_and_refuses_others(tmp_path):
     with h5py.File(path, "r+") as f:
         f["episodes"]["ep0002"]["joints"][5, 0] += 0.5
     assert "scene_floor_estimate" not in baselines(str(path), floor_realizations=6)
+    # a --hand-start home file: regenerated with its own hand start, and its floor reported
+    home = tmp_path / "home.h5"
+    synthesize(str(home), 3, seed=4, height=16, width=16, length=60, progress=False, hand_start="home")
+    with h5py.File(home, "r") as f:
+        joints = f["episodes"]["ep0002"]["joints"][()]
+    assert reproduces(seed, 60, joints, "home") and not reproduces(seed, 60, joints)
+    sq, count = scene_floor_sq(seed, 60, realizations=6, hand_start="home")
+    assert baselines(str(home), floor_realizations=6)["scene_floor_estimate"] == pytest.approx(np.sqrt(sq / count),
+                                                                                               abs=1e-4)
 
 
 def test_chrono_init_and_pooled_joint_normalization():

@@ -12,12 +12,14 @@ normalization, its weights as the start): per optimizer step the paper's loss on
 demonstrations plus --dagger-weight times the motor loss (losses.motor_loss: the expert's
 joints and gripper as targets, the gripper weighted --gripper-weight) on a batch of visits.
 The executed command is the policy's, or the expert's with probability --expert-mix per step
-(DAgger's beta; 0 by default, pure on-policy).
+(DAgger's beta; 0 by default, pure on-policy).  The expert is the operator that recorded the
+demonstration file, its `hand_start` included (operator_hand_start).
 
 The folder:
     DIR/dagger.json                 settings, and per finished round its rollout success
     DIR/round_RR/visits.npz         x_EEEE (T, D) visited inputs, y_EEEE (T, 13) expert commands,
-                                    info (JSON: seeds, successes, the policy rolled out)
+                                    info (JSON: seeds, successes, the policy rolled out,
+                                    expert_hand_start)
     DIR/round_RR/lstm/              the `train lstm` run of round RR (the last one is the result)
 --resume continues where it stopped: a round whose visits exist is not rolled out again, and a
 round's unfinished training resumes from its checkpoint.  Every file is written atomically.
@@ -41,6 +43,7 @@ from ..runtime.policy import Policy
 from ..runtime.rollout import drive
 from ..synth.expert import ScriptedExpert
 from ..synth.scene import Demonstrator
+from ..synth.script import HAND_STARTS
 from .train import LstmSettings, train_lstm
 from .visits import VISITS, round_dir
 
@@ -52,14 +55,26 @@ def dagger_seed(seed: int, round_: int, i: int) -> int:
     return int(np.random.SeedSequence([seed, round_, i, SEED_TAG]).generate_state(1)[0])
 
 
+def operator_hand_start(data: str) -> str:
+    """The hand start of the operator that recorded `data` (its episodes' `hand_start`, "grasp"
+    where absent: every file before the option, and imported recordings).  Why: the expert labels
+    as that operator, so visits and demonstrations teach one motion, not two first approaches."""
+    with open_demos(data) as d:
+        starts = {str(d.attrs(n).get("hand_start", "grasp")) for n in d.names()}
+    if len(starts) != 1 or not starts <= set(HAND_STARTS):
+        raise PbdcaeError(f"{data}: episodes' hand_start {sorted(starts)}: expected one of "
+                          f"{', '.join(HAND_STARTS)}, the same in every episode (the expert is one operator)")
+    return starts.pop()
+
+
 def collect(policy, seeds: list[int], steps: int, expert_mix: float = 0.0, mix_seed: int = 0,
-            progress: bool = True) -> tuple[dict, list[dict]]:
+            progress: bool = True, hand_start: str = "grasp") -> tuple[dict, list[dict]]:
     """Roll `policy` out on the scenes of `seeds`; (arrays for visits.npz, per-episode results)."""
     arrays, results = {}, []
     rng = np.random.default_rng([mix_seed, SEED_TAG])
     for i, seed in enumerate(tqdm(seeds, desc="dagger rollout", unit="ep", disable=not progress)):
         demo = Demonstrator(policy.height, policy.width, seed)
-        expert = ScriptedExpert(seed)
+        expert = ScriptedExpert(seed, hand_start=hand_start)
         xs, ys = [], []
 
         def labelled(demo, cmd, grip, expert=expert, xs=xs, ys=ys):
@@ -139,8 +154,7 @@ def _run_dagger(s: DaggerSettings) -> dict:
         # the visits are recorded in joint angles; their relabelling in the plan's frame is not built
         raise PbdcaeError(f"{s.policy}: trained with `relative_joints`; DAgger rounds take LSTMs whose joints "
                           f"are angles (train the LSTM with `relative_joints` off)")
-    with open_demos(s.data):
-        pass
+    hand_start = operator_hand_start(s.data)
     if os.path.exists(state_path):
         state = _read_state(state_path)
         if not s.resume and not s.force:
@@ -164,7 +178,8 @@ def _run_dagger(s: DaggerSettings) -> dict:
             raise PbdcaeError(f"{s.output}: exists and is not a folder")
         state = None
     if state is None:
-        state = {"format": DAGGER_FORMAT, "version": 1, "settings": settings, "rounds": []}
+        state = {"format": DAGGER_FORMAT, "version": 1, "settings": settings, "expert_hand_start": hand_start,
+                 "rounds": []}
         os.makedirs(s.output, exist_ok=True)
         write_json_atomic(state_path, state)
     previous = s.policy
@@ -177,8 +192,8 @@ def _run_dagger(s: DaggerSettings) -> dict:
             pol = _make_policy(previous, s)
             seeds = [dagger_seed(s.seed, r, i) for i in range(s.episodes)]
             arrays, results = collect(pol, seeds, s.steps, s.expert_mix, mix_seed=s.seed * 1000 + r,
-                                      progress=s.progress)
-            info = {"round": r, "policy": previous, "seeds": seeds, "steps": s.steps,
+                                      progress=s.progress, hand_start=hand_start)
+            info = {"round": r, "policy": previous, "seeds": seeds, "steps": s.steps, "expert_hand_start": hand_start,
                     "successes": sum(x["success"] for x in results), "results": results}
             arrays["info"] = np.array(json.dumps(info))
             os.makedirs(rd, exist_ok=True)

@@ -34,7 +34,7 @@ from ..data.demofile import DemoFile
 from ..lstm.checkpoint import load_lstm
 from ..common.atomic import save_figure_atomic, write_json_atomic
 from ..synth.floor import held, reproduces, scene_floor_sq
-from ..synth.script import NOMINAL_LENGTH
+from ..synth.script import HAND_STARTS, NOMINAL_LENGTH
 from ..robot import JOINT_NAMES, NUM_JOINTS, gripper_index, joint_slice
 from ..vision.checkpoint import load_checkpoint
 from .features import extract, extract_bundle
@@ -73,9 +73,10 @@ def scripted_floor(attrs: list[dict], joints: list[np.ndarray], realizations: in
         if a.get("source") != "synthetic" or "seed" not in a:
             return None
         seed, length = int(a["seed"]), int(a.get("script_length", NOMINAL_LENGTH))
-        if not reproduces(seed, length, j.astype(np.float32)):
+        hand_start = str(a.get("hand_start", "grasp"))
+        if hand_start not in HAND_STARTS or not reproduces(seed, length, j.astype(np.float32), hand_start):
             return None
-        s, c = scene_floor_sq(seed, length, realizations)
+        s, c = scene_floor_sq(seed, length, realizations, hand_start)
         sq, count = sq + s, count + c
     return math.sqrt(sq / count) if count else None
 

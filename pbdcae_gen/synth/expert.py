@@ -5,7 +5,8 @@
     joints_cmd, grip_cmd = expert.label(joints_now, gripper_now, demo.towel)
 
 The operator of synth/script.py plays a fixed plan: joint angles plan[t] and gripper
-commands grip[t], t = 0..T-1, the same arrays `data synth` records for that seed.  A policy
+commands grip[t], t = 0..T-1, the same arrays `data synth` records for that seed (and
+`hand_start`: the expert is the operator that recorded the demonstrations, motion/dagger.py).  A policy
 that drifts off the plan visits states the operator never saw; the expert says what the
 operator would command there:
 
@@ -39,28 +40,31 @@ import numpy as np
 from ..common.errors import PbdcaeError
 from .kinematics import both_arms
 from .scene import scene_towel
-from .script import NOMINAL_LENGTH, grasp_corner_index, scripted_commands
+from .script import HAND_STARTS, NOMINAL_LENGTH, grasp_corner_index, scripted_commands
 
 MAX_STEP_DEG = 3.0  # fastest correction per joint and step (the demonstrations: 99.9 % of steps <= 2.1 deg)
 WINDOW = 60         # plan steps the progress may advance per call (6 s: past a hesitation over the corner)
 
 
-def operator_plan(seed: int, length: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+def operator_plan(seed: int, length: int | None = None,
+                  hand_start: str = "grasp") -> tuple[np.ndarray, np.ndarray, int]:
     """The operator's plan for the scene of `seed`: joints (T, 12) float32 degrees, gripper
     (T,) float32, and the index of the grasp corner, exactly as `data synth` records them."""
+    if hand_start not in HAND_STARTS:
+        raise PbdcaeError(f"expert: hand_start {hand_start!r}: expected one of {', '.join(HAND_STARTS)}")
     towel = scene_towel(seed)
     joints, grip = scripted_commands(SimpleNamespace(towel=towel), np.random.default_rng([seed, 0x5C21]),
-                                     NOMINAL_LENGTH if length is None else int(length))
+                                     NOMINAL_LENGTH if length is None else int(length), hand_start)
     return joints, grip, grasp_corner_index(towel.corners())
 
 
 class ScriptedExpert:
     def __init__(self, seed: int, length: int | None = None, max_step_deg: float = MAX_STEP_DEG,
-                 window: int = WINDOW):
+                 window: int = WINDOW, hand_start: str = "grasp"):
         if not max_step_deg > 0 or window < 1:
             raise PbdcaeError(f"expert: max_step_deg must be > 0 and window >= 1 (got {max_step_deg}, {window})")
         self.seed, self.max_step, self.window = int(seed), float(max_step_deg), int(window)
-        self.plan, self.grip, self.corner = operator_plan(seed, length)
+        self.plan, self.grip, self.corner = operator_plan(seed, length, hand_start)
         self.plan64 = self.plan.astype(np.float64)
         self.plan_tips = np.array([both_arms(j)["r"]["tip"] for j in self.plan64])
         closed = np.nonzero(self.grip >= 0.5)[0]

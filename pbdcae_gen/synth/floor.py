@@ -15,8 +15,10 @@ joints at t=1 carry a little of the operator's noise, which is correlated over
 the next few steps (the left-arm drift over ~25).
 
 A scene is only regenerated when its seed reproduces the recorded joints
-exactly with the recording's own random stream; otherwise the floor is not
-reported (the file was not written by this version of `data synth`).
+exactly with the recording's own random stream and hand start (the file's
+`hand_start`, "grasp" where absent); otherwise the floor is not reported (the
+file was not written by this version of `data synth`, or its operator missed
+and retried: a recovery's draws come from a stream of their own).
 """
 from __future__ import annotations
 
@@ -35,18 +37,20 @@ def held(runs: list[np.ndarray], t: int | None = None) -> np.ndarray:
     return np.stack([np.concatenate([j, np.repeat(j[-1:], t - len(j), 0)]) for j in runs])
 
 
-def reproduces(seed: int, length: int, recorded_joints: np.ndarray) -> bool:
-    joints, _ = scripted_commands(Demonstrator(8, 8, seed), np.random.default_rng([seed, RECORDED_STREAM]), length)
+def reproduces(seed: int, length: int, recorded_joints: np.ndarray, hand_start: str = "grasp") -> bool:
+    joints, _ = scripted_commands(Demonstrator(8, 8, seed), np.random.default_rng([seed, RECORDED_STREAM]), length,
+                                  hand_start)
     return joints.shape == recorded_joints.shape and np.array_equal(joints, recorded_joints)
 
 
-def scene_floor_sq(seed: int, length: int = NOMINAL_LENGTH, realizations: int = 32) -> tuple[float, int]:
+def scene_floor_sq(seed: int, length: int = NOMINAL_LENGTH, realizations: int = 32,
+                   hand_start: str = "grasp") -> tuple[float, int]:
     """(sum of squared joint errors over steps 2..N of all draws, number of terms), already
     scaled by n/(n-1) so that sum/count estimates the floor's mean square."""
     if realizations < 2:
         raise ValueError("realizations must be >= 2")
-    runs = [scripted_commands(Demonstrator(8, 8, seed), np.random.default_rng([seed, FLOOR_STREAM, r]), length)[0]
-            .astype(np.float64) for r in range(realizations)]
+    runs = [scripted_commands(Demonstrator(8, 8, seed), np.random.default_rng([seed, FLOOR_STREAM, r]), length,
+                              hand_start)[0].astype(np.float64) for r in range(realizations)]
     mean = held(runs).mean(0)
     sq = sum(float(np.sum((mean[1:len(j)] - j[1:]) ** 2)) for j in runs)
     count = sum((len(j) - 1) * j.shape[1] for j in runs)

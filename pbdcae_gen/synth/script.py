@@ -65,9 +65,10 @@ def grasp_corner(seed: int) -> np.ndarray:
     return corners[grasp_corner_index(corners)].astype(np.float64)
 
 
-def scripted_commands(demo: Demonstrator, rng: np.random.Generator, length: int = NOMINAL_LENGTH):
+def scripted_commands(demo: Demonstrator, rng: np.random.Generator, length: int = NOMINAL_LENGTH,
+                      hand_start: str = "grasp"):
     """Joint angles (T, 12) in degrees and gripper commands (T,) for one fold of demo's towel."""
-    joints, grip, _ = scripted_plan(demo, rng, length)
+    joints, grip, _ = scripted_plan(demo, rng, length, hand_start=hand_start)
     return joints, grip
 
 
