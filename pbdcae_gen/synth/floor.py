@@ -43,14 +43,20 @@ def reproduces(seed: int, length: int, recorded_joints: np.ndarray, hand_start: 
     return joints.shape == recorded_joints.shape and np.array_equal(joints, recorded_joints)
 
 
+def operator_draws(seed: int, length: int, realizations: int, hand_start: str = "grasp") -> list[np.ndarray]:
+    """The operator's joints (T_r, 12) float64 for the scene of `seed`, drawn `realizations` times
+    with fresh random streams (FLOOR_STREAM): other demonstrations of the same scene."""
+    return [scripted_commands(Demonstrator(8, 8, seed), np.random.default_rng([seed, FLOOR_STREAM, r]), length,
+                              hand_start)[0].astype(np.float64) for r in range(realizations)]
+
+
 def scene_floor_sq(seed: int, length: int = NOMINAL_LENGTH, realizations: int = 32,
                    hand_start: str = "grasp") -> tuple[float, int]:
     """(sum of squared joint errors over steps 2..N of all draws, number of terms), already
     scaled by n/(n-1) so that sum/count estimates the floor's mean square."""
     if realizations < 2:
         raise ValueError("realizations must be >= 2")
-    runs = [scripted_commands(Demonstrator(8, 8, seed), np.random.default_rng([seed, FLOOR_STREAM, r]), length,
-                              hand_start)[0].astype(np.float64) for r in range(realizations)]
+    runs = operator_draws(seed, length, realizations, hand_start)
     mean = held(runs).mean(0)
     sq = sum(float(np.sum((mean[1:len(j)] - j[1:]) ** 2)) for j in runs)
     count = sum((len(j) - 1) * j.shape[1] for j in runs)
