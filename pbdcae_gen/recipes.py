@@ -11,7 +11,8 @@ scripted operator as the expert (half of the executed steps the expert's, --expe
 It is what issue 16 measured, not a recipe that meets its goal: on this CPU budget the PB policy
 still misses the grasp, because its 64 features barely hold the towel corner
 (docs/reproduction.md, "Issue 16").  'vision' is issue 21's: demonstrations with recoveries
-(a missed grasp reopened and retried), the encoder trained with a motion head beside the
+(a missed grasp reopened and retried) that start at the home posture as a rollout does
+(--hand-start home), the encoder trained with a motion head beside the
 reconstruction (the joints at the next gripper change and 20 steps ahead, from the recording
 only), then the whole encoder taught the episode's plan from the first frames of 12,000 short
 demonstrations (--aux-target plan --aux-frames 1 --taught-frames-only, the reconstruction of
@@ -144,14 +145,17 @@ def _ensemble(name: str, train: str, folder: str, scale: dict, backend: str) -> 
 
 
 def _vision(variants, scale: dict) -> list[Step]:
+    # the training files start at the home posture, as a rollout does (`--hand-start home`; sections 17-18:
+    # a float encoder read the grasp's roll off the arm of a `grasp` file's frame 0, 56 % -> 96 % test)
     steps = [_DATA, Step("data-many", "data synth -o {d}/many.h5 --episodes {many} --val-every {many_val} "
                                       "--length {length} --seed 1 --preset {preset} --recovery-rate {recovery_rate} "
-                                      "--quiet", "many.h5"),
+                                      "--hand-start home --quiet", "many.h5"),
              Step("data-scenes", "data synth -o {d}/scenes.h5 --episodes {scenes} --val-every 5 --length 20 "
                                  "--seed 7 --preset {preset} --quiet", "scenes.h5"),
              # many first frames for the plan stages: each short demonstration teaches the plan once
              Step("data-first", "data synth -o {d}/first.h5 --episodes {first} --val-every {first_val} --length 20 "
-                                "--seed 23 --preset {preset} --recovery-rate {recovery_rate} --quiet", "first.h5")]
+                                "--seed 23 --preset {preset} --recovery-rate {recovery_rate} --hand-start home --quiet",
+                                "first.h5")]
     for v in variants:
         steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/many.h5 -o {d}/runs/" + v
                           + " --aux-weight {aux_weight} --epochs {vis_epochs} --frames-per-epoch {vis_frames}",

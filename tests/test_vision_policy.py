@@ -509,6 +509,9 @@ def test_vision_recipe_end_to_end_at_ci_scale(tmp_path):
     assert json.loads((out / "recipe.json").read_text())["done"] == names
     with DemoFile(str(out / "many.h5")) as d:
         assert any(bool(d.attrs(n)["recovery"]) for n in d.names())
+        assert {d.attrs(n)["hand_start"] for n in d.names()} == {"home"}
+    with DemoFile(str(out / "first.h5")) as d:
+        assert {d.attrs(n)["hand_start"] for n in d.names()} == {"home"}
     run = open_lstm_run(str(out / "runs" / "pb-lstm"))
     assert run.encoder_path.endswith("pb-plan/model.pt") and "projection" in run.payload["encoder"]
     cplan_run = json.loads((out / "runs" / "pb-cplan" / "run.json").read_text())
