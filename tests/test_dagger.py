@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import h5py
 import numpy as np
 import pytest
 import torch
@@ -39,20 +40,26 @@ def _episodes(data):
             yield int(a["seed"]), int(a["script_length"]), d.joints[n], d.gripper[n][:, 0]
 
 
+def _answers_the_recording(expert, seed, joints, grip):
+    """Along a recorded episode (the towel replayed from its commands) the expert answers each
+    recorded next command exactly."""
+    towel = scene_towel(seed)
+    was = False
+    for t in range(len(joints) - 1):
+        closed = grip[t] >= 0.5
+        towel.update(both_arms(joints[t].astype(np.float64))["r"]["tip"], closed, was)
+        was = closed
+        cmd, g = expert.label(joints[t], grip[t], towel)
+        assert np.array_equal(cmd, joints[t + 1]) and g == grip[t + 1], (seed, t)
+
+
 def test_expert_gives_the_operator_its_own_commands_back(recorded):
     """On the recorded states (joints, gripper, towel) the expert answers the recorded next command, exactly."""
     _, data = recorded
     for seed, length, joints, grip in _episodes(data):
         expert = ScriptedExpert(seed, length)
         assert np.array_equal(expert.plan, joints) and np.array_equal(expert.grip, grip)
-        towel = scene_towel(seed)
-        was = False
-        for t in range(len(joints) - 1):
-            closed = grip[t] >= 0.5
-            towel.update(both_arms(joints[t].astype(np.float64))["r"]["tip"], closed, was)
-            was = closed
-            cmd, g = expert.label(joints[t], grip[t], towel)
-            assert np.array_equal(cmd, joints[t + 1]) and g == grip[t + 1], (seed, t)
+        _answers_the_recording(expert, seed, joints, grip)
 
 
 def test_the_expert_is_the_operator_of_the_file_its_hand_start_included(tmp_path, recorded):
@@ -65,18 +72,10 @@ def test_the_expert_is_the_operator_of_the_file_its_hand_start_included(tmp_path
         expert = ScriptedExpert(seed, length, hand_start="home")
         assert np.array_equal(expert.plan, joints) and np.array_equal(expert.grip, grip)
         assert not np.array_equal(ScriptedExpert(seed, length).plan[0], joints[0])
-        towel = scene_towel(seed)
-        was = False
-        for t in range(len(joints) - 1):
-            closed = grip[t] >= 0.5
-            towel.update(both_arms(joints[t].astype(np.float64))["r"]["tip"], closed, was)
-            was = closed
-            cmd, g = expert.label(joints[t], grip[t], towel)
-            assert np.array_equal(cmd, joints[t + 1]) and g == grip[t + 1], (seed, t)
+        _answers_the_recording(expert, seed, joints, grip)
     assert operator_hand_start(str(data)) == "home" and operator_hand_start(str(recorded[1])) == "grasp"
     with pytest.raises(PbdcaeError, match="hand_start 'sideways'"):
         ScriptedExpert(4, 60, hand_start="sideways")
-    import h5py
     with h5py.File(data, "r+") as f:
         f["episodes"]["ep0001"].attrs["hand_start"] = "grasp"
     with pytest.raises(PbdcaeError, match=r"home\.h5: episodes' hand_start \['grasp', 'home'\]: expected one of"):
