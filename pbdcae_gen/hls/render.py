@@ -16,6 +16,7 @@ from .dataflow import DEFAULT_DEPTH, fifo_storage
 from .boards import board
 from .kinds import KINDS, config_struct
 from .plan import HardwarePlan, MatrixLayer
+from .pragmas import check_source
 
 KERNEL_HEADERS = ("pbdcae_types.h", "lane_mac.h", "weight_storage.h", "activations.h", "mvau.h",
                   "sliding_window.h", "maxpool.h", "stream_adapters.h")
@@ -88,7 +89,7 @@ def stage_views(plan: HardwarePlan) -> list[dict]:
         v["in_stream"] = "pixels_in" if i == 0 else f"{plan.stages[i - 1].name}_out"
         v["out_stream"] = "features_out" if i == n - 1 else f"{s.name}_out"
         depth = plan.fifo_depths.get(v["out_stream"], DEFAULT_DEPTH)
-        v["depth"], v["storage"] = depth, fifo_storage(depth)
+        v["depth"], v["fifo_impl"] = depth, fifo_storage(depth)   # the FIFO's own BIND_STORAGE impl
         v["cfg"] = f"{s.layer}_cfg"
         v.update(KINDS[s.kind].view(plan.layer_of(s)))     # the numbers its stages/<kind>.cpp.j2 places
         v.setdefault("includes", [])
@@ -116,13 +117,24 @@ def param_views(plan: HardwarePlan) -> list[dict]:
         depth = m.weight_fifo_depth() if m.streamed else DEFAULT_DEPTH
         out.append({"layer": m.name, "stream": f"{m.name}_weights", "word_bits": m.weight_word_bits,
                     "count": m.weight_words, "offset": offsets[m.name], "loaded": m.loaded, "depth": depth,
-                    "storage": fifo_storage(depth)})
+                    "fifo_impl": fifo_storage(depth)})
     for m in plan.param_layers:
         if m.thresholds_loaded:
             out.append({"layer": m.name, "stream": f"{m.name}_thresholds", "word_bits": m.threshold_word_bits,
                         "count": m.matrix_h, "offset": at[m.name], "loaded": True, "depth": DEFAULT_DEPTH,
-                        "storage": fifo_storage(DEFAULT_DEPTH)})
+                        "fifo_impl": fifo_storage(DEFAULT_DEPTH)})
     return out
+
+
+CHECKED_SUFFIXES = (".h", ".cpp")       # the sources Vitis compiles: every pragma in them is checked
+
+
+def _emit(path: Path, text: str) -> None:
+    """Writes one generated file; a C++ source only once every `#pragma HLS` in it is one
+    UG1399 allows (hls/pragmas.py)."""
+    if path.suffix in CHECKED_SUFFIXES:
+        check_source(text, f"{path.parent.name}/{path.name}")
+    path.write_text(text)
 
 
 def render_sources(plan: HardwarePlan, folder: Path, source: str, boundaries: list[dict],
@@ -134,12 +146,12 @@ def render_sources(plan: HardwarePlan, folder: Path, source: str, boundaries: li
     for d in (src, kernels, wdir, tb / "sim_include", tb / "compat", tb / "vectors"):
         d.mkdir(parents=True, exist_ok=True)
     for k in KERNEL_HEADERS:
-        shutil.copyfile(hw / "hls_templates" / k, kernels / k)
+        _emit(kernels / k, (hw / "hls_templates" / k).read_text())
     for t in TB_STATIC:
         shutil.copyfile(hw / "tb" / t, tb / t)
     for m in plan.matrices:
         for name, text in rom_initializers(env, m, source).items():
-            (wdir / name).write_text(text)
+            _emit(wdir / name, text)
     h, w, _ = plan.bundle.input_shape
     ctx = dict(version=__version__, source=source, stages=stage_views(plan), beat_pixels=plan.beat_pixels,
                params=param_views(plan), param_words=plan.param_words,
@@ -147,8 +159,8 @@ def render_sources(plan: HardwarePlan, folder: Path, source: str, boundaries: li
                layers=plan.layers, height=h, width=w, features=plan.bundle.feature_size,
                bottleneck=plan.bottleneck.name, bottleneck_cycles=plan.trip_bound)
     for name in ("config.h", "layers.h", "layers.cpp", "pbdcae_encoder.h", "pbdcae_encoder.cpp"):
-        (src / name).write_text(env.get_template(name + ".j2").render(**ctx))
-    (tb / "tb_chain.cpp").write_text(env.get_template("tb_chain.cpp.j2").render(boundaries=boundaries, **ctx))
+        _emit(src / name, env.get_template(name + ".j2").render(**ctx))
+    _emit(tb / "tb_chain.cpp", env.get_template("tb_chain.cpp.j2").render(boundaries=boundaries, **ctx))
     clock_ns = 1000.0 / plan.clock_mhz
     roms = [m for m in plan.matrices if m.storage == "rom"]
     largest = max(roms, key=lambda m: m.rom_entries, default=None)
