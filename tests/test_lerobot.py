@@ -177,6 +177,7 @@ def _longer_than_video(root: Path) -> None:
         row.update(frame_index=18, timestamp=1.8, index=row["index"] + 1)
         return pa.concat_tables([t, pa.Table.from_pylist([row], schema=t.schema)])
     _rewrite(root / DATA, extra_row)
+    _info(lambda i: i.update(total_frames=63))(root)       # the counts agree: the video is what is short
 
 
 def _shorter_than_video(root: Path) -> None:
@@ -186,6 +187,7 @@ def _shorter_than_video(root: Path) -> None:
     first["length"] = 19
     (root / "meta/episodes.jsonl").write_text("\n".join([json.dumps(first), *lines[1:]]) + "\n")
     _rewrite(root / "data/chunk-000/episode_000000.parquet", lambda t: t.slice(0, 19))
+    _info(lambda i: i.update(total_frames=61))(root)
 
 
 VIDEO = "videos/observation.images.head/chunk-000/file-000.mp4"

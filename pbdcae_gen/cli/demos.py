@@ -47,9 +47,10 @@ def cmd_data_import(args) -> None:
             args.sources, args.output, h, w, camera=args.camera, state_key=args.state_key,
             joint_names=args.joint_names.split(",") if args.joint_names else None,
             gripper_name=args.gripper_name, joint_units=args.joint_units,
-            gripper_range=_gripper_range(args.gripper_range), val_every=args.val_every, force=args.force)
+            gripper_range=_gripper_range(args.gripper_range), val_every=args.val_every,
+            rate_hz=args.rate_hz, force=args.force)
         print(f"wrote {args.output}: {r['episodes']} episode(s), {r['frames']} frames of {h}x{w} "
-              f"from LeRobot {r['version']} camera {r['camera']}")
+              f"at {r['rate_hz']:g} Hz from LeRobot {r['version']} camera {r['camera']}")
         return
     if args.kind == "frames":
         r = importers.import_frames(args.sources, args.output, h, w, val_every=args.val_every,
