@@ -6,6 +6,7 @@ written and the input untouched; a tiny LeRobot dataset trains and runs a PB pol
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
 import shutil
@@ -19,6 +20,7 @@ import pyarrow.parquet as pq
 import pytest
 from qonnx.core.modelwrapper import ModelWrapper
 from qonnx.core.onnx_exec import execute_onnx
+from PIL import Image
 
 from golden.encoder import features, run_encoder
 from pbdcae_gen.artefacts import open_encoder
@@ -348,3 +350,215 @@ def test_lerobot_dataset_trains_and_runs_a_pb_policy(tmp_path, capsys):
     ctx = execute_onnx(ModelWrapper(str(onnx_path)), {"frame": frame_to_input(frame)})
     gold = run_encoder(bundle, frame)
     assert np.array_equal(ctx["features"][0], features(bundle, gold[bundle.layers[-1].name]))
+
+
+# ------------------------------------------------------------------ metadata LeRobot's tools trust
+def _synthetic_export(tmp_path: Path, episodes: int = 3) -> tuple[Path, Path]:
+    demos, ds = tmp_path / "demos.h5", tmp_path / "ds"
+    synthesize(str(demos), episodes, seed=5, height=48, width=64, length=20, progress=False, val_every=2)
+    assert main(["data", "export", "lerobot", str(demos), "-o", str(ds)]) == 0
+    return demos, ds
+
+
+def _column(table: pa.Table, name: str) -> np.ndarray:
+    col = table[name].combine_chunks()
+    if pa.types.is_fixed_size_list(col.type):
+        return col.flatten().to_numpy().reshape(len(col), -1).astype(np.float64)
+    return col.to_numpy().astype(np.float64).reshape(-1, 1)
+
+
+def _decoded(path: Path) -> np.ndarray:
+    import av
+    with av.open(str(path)) as c:
+        return np.stack([f.to_ndarray(format="rgb24") for f in c.decode(c.streams.video[0])])
+
+
+def _check_std(got: np.ndarray, x: np.ndarray, where: str) -> None:
+    """LeRobot's std is sqrt(E[x^2] - E[x]^2) in float32: the variance is off by float32's rounding
+    of E[x^2] (joints of 100 degrees with a std of 0.5), not more."""
+    slack = 8 * np.finfo(np.float32).eps * (x ** 2).mean(0) + 1e-9
+    assert np.all(np.abs(got ** 2 - x.var(0)) <= slack), (where, got, x.std(0))
+
+
+def _check_vector_stats(got: dict, x: np.ndarray, where: str) -> None:
+    """min/max/mean/std exactly (float32 rounding), quantiles within two of LeRobot's 5,000 bins."""
+    assert got["count"] == [len(x)], where
+    for key, want in (("min", x.min(0)), ("max", x.max(0)), ("mean", x.mean(0))):
+        np.testing.assert_allclose(np.ravel(got[key]), want, rtol=1e-5, atol=1e-5, err_msg=f"{where} {key}")
+    _check_std(np.ravel(got["std"]), x, where)
+    # LeRobot's quantile q lies in the histogram bin (of 5,000 over [min, max]) of the ceil(q n)-th
+    # smallest row: within one bin of that row's value
+    width = (x.max(0) - x.min(0)) / 5000
+    ordered = np.sort(x, axis=0)
+    for key, q in (("q01", 0.01), ("q10", 0.10), ("q50", 0.50), ("q90", 0.90), ("q99", 0.99)):
+        m = min(max(math.ceil(q * len(x) - 1e-9), 1), len(x))
+        assert np.all(np.abs(np.ravel(got[key]) - ordered[m - 1]) <= 1.01 * width + 1e-6), (where, key)
+
+
+def test_export_statistics_recomputed_from_its_own_columns(tmp_path):
+    """Per episode (meta/episodes' stats/*) and for the dataset (stats.json): every column's numbers
+    from that column as written (action its own, not the state's), the camera's from its decoded
+    video, counts in frames; splits name the validation episodes."""
+    demos, ds = _synthetic_export(tmp_path)
+    episodes = pq.read_table(ds / EPISODES).to_pylist()
+    stats = json.loads((ds / "meta/stats.json").read_text())
+    cam = "observation.images.head"
+    columns = ["observation.state", "action", "timestamp", "frame_index", "episode_index", "index", "task_index"]
+    assert set(stats) == set(columns) | {cam}
+    rows: dict[str, list] = {c: [] for c in columns}
+    for ep in episodes:
+        table = pq.read_table(ds / f"data/chunk-000/file-{ep['episode_index']:03d}.parquet")
+        for c in columns:
+            x = _column(table, c)
+            rows[c].append(x)
+            _check_vector_stats({k[len(f"stats/{c}/"):]: v for k, v in ep.items()
+                                 if k.startswith(f"stats/{c}/")}, x, f"episode {ep['episode_index']} {c}")
+        video = _decoded(ds / f"videos/{cam}/chunk-000/file-{ep['episode_index']:03d}.mp4") / 255.0
+        assert ep[f"stats/{cam}/count"] == [len(video)]
+        mean = np.ravel(ep[f"stats/{cam}/mean"])
+        np.testing.assert_allclose(mean, video.reshape(-1, 3).mean(0), atol=0.01)   # AV1's loss, not more
+        assert np.all(np.ravel(ep[f"stats/{cam}/min"]) <= mean) and np.all(mean <= np.ravel(ep[f"stats/{cam}/max"]))
+    for c in columns:
+        x = np.concatenate(rows[c])
+        assert stats[c]["count"] == [len(x)]
+        for key, want in (("min", x.min(0)), ("max", x.max(0)), ("mean", x.mean(0))):
+            np.testing.assert_allclose(np.ravel(stats[c][key]), want, rtol=1e-5, atol=1e-5, err_msg=f"{c} {key}")
+        _check_std(np.ravel(stats[c]["std"]), x, c)
+        weights = np.array([len(r) for r in rows[c]]) / len(x)       # LeRobot's aggregate: count-weighted
+        for q in ("q01", "q10", "q50", "q90", "q99"):
+            per_episode = np.array([np.ravel(ep[f"stats/{c}/{q}"]) for ep in episodes])
+            np.testing.assert_allclose(np.ravel(stats[c][q]), (per_episode * weights[:, None]).sum(0), rtol=1e-6)
+    assert stats["action"]["max"] != stats["observation.state"]["max"] or \
+        stats["action"]["mean"] != stats["observation.state"]["mean"]
+    assert stats[cam]["count"] == [sum(ep["length"] for ep in episodes)]
+    info = json.loads((ds / "meta/info.json").read_text())
+    val = [ep["episode_index"] for ep in episodes if ep["pbdcae_split"] == "val"]
+    assert val and info["splits"]["val"] == f"{min(val)}:{max(val) + 1}"
+    assert info["splits"]["train"] == f"0:{min(val)}"
+
+
+def test_exported_episode_offsets_read_back(tmp_path):
+    """dataset_from_index / dataset_to_index are where LeRobot's loader finds each episode's rows."""
+    _, ds = _synthetic_export(tmp_path)
+    start = 0
+    for ep in pq.read_table(ds / EPISODES).to_pylist():
+        table = pq.read_table(ds / f"data/chunk-000/file-{ep['episode_index']:03d}.parquet")
+        assert (ep["dataset_from_index"], ep["dataset_to_index"]) == (start, start + ep["length"])
+        assert table["index"].to_pylist() == list(range(start, start + ep["length"]))
+        start += ep["length"]
+    assert json.loads((ds / "meta/info.json").read_text())["total_frames"] == start
+
+
+def _in_export_order(demos: Path, ds: Path, what: str) -> np.ndarray:
+    """The demonstrations' frames or gripper in the export's episode order (training ones first)."""
+    order = [ep["pbdcae_episode"] for ep in pq.read_table(ds / EPISODES).to_pylist()]
+    with open_demos(str(demos)) as d:
+        return np.concatenate([d.frames(n) if what == "frames" else d.gripper[n] for n in order])
+
+
+def _scale_gripper(root: Path, lo: float, hi: float) -> None:
+    """Stores the export's 0..1 gripper as lo + g (hi - lo): another robot's units."""
+    for path in sorted((root / "data").rglob("*.parquet")):
+        def scaled(t: pa.Table) -> pa.Table:
+            state = np.array(t["observation.state"].to_pylist(), np.float64)
+            state[:, 12] = lo + state[:, 12] * (hi - lo)
+            col = pa.FixedSizeListArray.from_arrays(pa.array(state.astype(np.float32).reshape(-1)), 13)
+            return t.set_column(t.column_names.index("observation.state"), "observation.state", col)
+        _rewrite(path, scaled)
+
+
+@pytest.mark.parametrize("lo,hi", [(20.0, 80.0), (80.0, 20.0)], ids=["open-low", "open-high"])
+def test_gripper_range_with_an_open_end_off_zero(lo, hi, tmp_path, capsys):
+    """--gripper-range OPEN:CLOSED maps OPEN to 0 and CLOSED to 1, whichever is larger, and neither 0."""
+    demos, ds = _synthetic_export(tmp_path)
+    _scale_gripper(ds, lo, hi)
+    out = tmp_path / "back.h5"
+    assert main(["data", "import", "lerobot", str(ds), "-o", str(out), "--size", "48x64",
+                 "--gripper-range", f"{lo:g}:{hi:g}"]) == 0
+    g0 = _in_export_order(demos, ds, "gripper")
+    _, _, g1, _ = load(out)
+    np.testing.assert_allclose(g1, g0, atol=1e-5)
+    assert g0.min() == 0.0 and g0.max() == 1.0              # both ends occur, so both ends are checked
+    assert main(["data", "import", "lerobot", str(ds), "-o", str(tmp_path / "c.h5"), "--size", "48x64",
+                 "--gripper-range", f"{hi:g}:{lo:g}"]) == 0   # the range turned round: open and closed swap
+    _, _, g2, _ = load(tmp_path / "c.h5")
+    np.testing.assert_allclose(g2, 1 - g0, atol=1e-5)
+
+
+def test_named_state_it_cannot_map_is_refused(tmp_path, capsys):
+    """13 values under other names are not taken by position: names must be given."""
+    root = tmp_path / "ds"
+    shutil.copytree(HEAD, root)
+    _info(lambda i: i["features"]["observation.state"].update(
+        names=[f"joint_{k}.pos" for k in range(12)] + ["gripper.pos"]))(root)
+    out = tmp_path / "a.h5"
+    capsys.readouterr()
+    assert main(["data", "import", "lerobot", str(root), "-o", str(out), "--size", "72x96",
+                 "--gripper-range", "0:1"]) == 2
+    err = capsys.readouterr().err
+    assert "--joint-names" in err and "joint_0.pos" in err and not out.exists()
+    names = ",".join(f"joint_{k}.pos" for k in range(12))
+    assert main(["data", "import", "lerobot", str(root), "-o", str(out), "--size", "72x96",
+                 "--joint-names", names, "--gripper-name", "gripper.pos"]) == 0
+    ref = np.load(HEAD / "reference.npz")
+    assert np.array_equal(load(out)[1], ref["state"][:, :12])
+
+
+def test_rate_is_kept_resampled_or_refused(tmp_path, capsys):
+    out = tmp_path / "a.h5"
+    assert main(["data", "import", "lerobot", str(HEAD), "-o", str(out), "--size", "72x96", "--rate", "5"]) == 0
+    assert "at 5 Hz" in capsys.readouterr().out
+    ref = np.load(HEAD / "reference.npz")
+    _, joints, _, attrs = load(out)
+    assert {a["rate_hz"] for a in attrs} == {5.0}
+    starts = np.cumsum([0, 20, 24])                      # the fixture's episode lengths: 20, 24, 18
+    want = np.concatenate([ref["state"][s:s + n:2, :12] for s, n in zip(starts, (20, 24, 18))])
+    assert np.array_equal(joints, want)
+    assert main(["data", "import", "lerobot", str(HEAD), "-o", str(tmp_path / "b.h5"), "--size", "72x96",
+                 "--rate", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--rate 3" in err and "10 fps" in err and not (tmp_path / "b.h5").exists()
+    assert main(["data", "import", "lerobot", str(HEAD), "-o", str(tmp_path / "b.h5"), "--size", "72x96",
+                 "--rate", "20"]) == 2
+    assert "--rate 20" in capsys.readouterr().err and not (tmp_path / "b.h5").exists()
+
+
+def test_frames_of_another_size_are_announced(tmp_path, capsys):
+    assert main(["data", "import", "lerobot", str(HEAD), "-o", str(tmp_path / "a.h5"), "--size", "64x64"]) == 0
+    out = capsys.readouterr().out
+    assert "note: observation.images.head frames of 72x96 centre-cropped to 72x72, resized to 64x64" in out
+    assert main(["data", "import", "lerobot", str(HEAD), "-o", str(tmp_path / "b.h5"), "--size", "72x96"]) == 0
+    assert "note:" not in capsys.readouterr().out
+
+
+def _as_image_dataset(root: Path, demos: Path) -> None:
+    """The export rewritten as LeRobot's use_videos=False writes: PNG bytes in the rows, no videos."""
+    cam = "observation.images.head"
+    episodes = pq.read_table(root / EPISODES)
+    with open_demos(str(demos)) as d:
+        frames = {ep["episode_index"]: d.frames(ep["pbdcae_episode"]) for ep in episodes.to_pylist()}
+    for e in frames:
+        path = root / f"data/chunk-000/file-{e:03d}.parquet"
+        cells = []
+        for f in frames[e]:
+            buf = io.BytesIO()
+            Image.fromarray(f).save(buf, format="PNG")
+            cells.append({"bytes": buf.getvalue(), "path": f"frame_{len(cells):06d}.png"})
+        _rewrite(path, lambda t: t.append_column(cam, pa.array(cells)))
+    shutil.rmtree(root / "videos")
+    keep = [c for c in episodes.column_names if not c.startswith("videos/")]
+    pq.write_table(episodes.select(keep), root / EPISODES)
+
+    def image_feature(info):
+        info["features"][cam] = {"dtype": "image", "shape": info["features"][cam]["shape"],
+                                 "names": ["height", "width", "channels"]}
+        info["video_path"] = None
+    _info(image_feature)(root)
+
+
+def test_image_stored_dataset_is_read(tmp_path):
+    demos, ds = _synthetic_export(tmp_path)
+    _as_image_dataset(ds, demos)
+    out = tmp_path / "back.h5"
+    assert main(["data", "import", "lerobot", str(ds), "-o", str(out), "--size", "48x64"]) == 0
+    assert np.array_equal(load(out)[0], _in_export_order(demos, ds, "frames"))    # PNG: bit for bit
