@@ -38,6 +38,10 @@ HWH = """<?xml version="1.0"?>
   </PARAMETERS></MODULE>
 </MODULES></EDKSYSTEM>
 """
+HWH_ARCH = HWH.replace("</MODULES>", """  <MODULE INSTANCE="pbdcae_arch" MODTYPE="xlconstant"><PARAMETERS>
+    <PARAMETER NAME="CONST_WIDTH" VALUE="32"/><PARAMETER NAME="CONST_VAL" VALUE="{arch}"/>
+  </PARAMETERS></MODULE>
+</MODULES>""")
 
 
 @pytest.fixture(scope="module")
@@ -53,12 +57,23 @@ def lab(tmp_path_factory):
     return root
 
 
+def fake_bit(part: str, payload: bytes = b"\xff" * 32 + bytes.fromhex("aa995566") + b"\x20" * 28) -> bytes:
+    """A .bit file as Vivado's write_bitstream lays it out: preamble, fields a-d, e and its data."""
+    def field(key: bytes, text: str) -> bytes:
+        raw = text.encode() + b"\0"
+        return key + len(raw).to_bytes(2, "big") + raw
+    header = (bytes.fromhex("00090ff00ff00ff00ff0000001") + field(b"a", "pbdcae_wrapper;UserID=0XFFFFFFFF")
+              + field(b"b", part.removeprefix("xc") if part.startswith("xc7") else part)
+              + field(b"c", "date") + field(b"d", "time"))
+    return header + b"e" + len(payload).to_bytes(4, "big") + payload
+
+
 def _fake_bitstream(project, project_id=None):
     man = json.loads((project / "project.json").read_text())
     pid = project_id or "0x" + man["bundle_sha256"][:8].upper()
     (project / "bitstream").mkdir(exist_ok=True)
-    (project / "bitstream" / "pbdcae.bit").write_bytes(b"\x00" * 64)
-    (project / "bitstream" / "pbdcae.hwh").write_text(HWH.format(id=pid))
+    (project / "bitstream" / "pbdcae.bit").write_bytes(fake_bit(man["part"]))
+    (project / "bitstream" / "pbdcae.hwh").write_text(HWH_ARCH.format(id=pid, arch=man["arch_id"]))
 
 
 def test_dry_run_folder_runs_the_whole_loop_without_torch(lab, tmp_path):
@@ -121,6 +136,58 @@ def test_deploy_with_a_bitstream_checks_the_hwh(lab, tmp_path):
     p = subprocess.run([sys.executable, "run_policy.py", "--data", str(lab / "demos.h5"), "--steps", "2"],
                        cwd=tmp_path / "d1", capture_output=True, text=True)
     assert p.returncode == 2 and p.stderr.startswith("run_policy: error:") and len(p.stderr.strip().splitlines()) == 1
+
+
+def _no_arch_cell(project):
+    man = json.loads((project / "project.json").read_text())
+    (project / "bitstream" / "pbdcae.hwh").write_text(HWH.format(id="0x" + man["bundle_sha256"][:8].upper()))
+
+
+def _arch(value):
+    def edit(project):
+        man = json.loads((project / "project.json").read_text())
+        (project / "bitstream" / "pbdcae.hwh").write_text(
+            HWH_ARCH.format(id="0x" + man["bundle_sha256"][:8].upper(), arch=value))
+    return edit
+
+
+def _bit(fn):
+    def edit(project):
+        f = project / "bitstream" / "pbdcae.bit"
+        f.write_bytes(fn(f.read_bytes()))
+    return edit
+
+
+OVERLAY_DAMAGE = {
+    "hwh without pbdcae_arch": (_no_arch_cell, ["pbdcae.hwh", "pbdcae_arch missing", "this project's arch id"]),
+    "hwh with another pbdcae_arch": (_arch("0xDEADBEEF"), ["pbdcae.hwh", "pbdcae_arch 0xDEADBEEF"]),
+    "empty bit": (_bit(lambda b: b""), ["pbdcae.bit", "empty"]),
+    "truncated bit": (_bit(lambda b: b[:-7]), ["pbdcae.bit", "field e", "truncated"]),
+    "truncated header": (_bit(lambda b: b[:30]), ["pbdcae.bit", "header field"]),
+    "no preamble": (_bit(lambda b: b"\x00" * 64), ["pbdcae.bit", "no .bit preamble"]),
+    "bit for another part": (lambda p: (p / "bitstream" / "pbdcae.bit").write_bytes(fake_bit("xczu3eg-sbva484-1-i")),
+                             ["pbdcae.bit", "field b (part)", "xczu3eg", "xczu9eg"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(OVERLAY_DAMAGE))
+def test_deploy_refuses_a_damaged_overlay(lab, tmp_path, case):
+    """The project's own overlay, and the same files reused with --bitstream-from: refused in one
+    line naming the file and field, nothing written."""
+    edit, words = OVERLAY_DAMAGE[case]
+    project = tmp_path / "hls"
+    shutil.copytree(lab / "hls", project)
+    _fake_bitstream(project)
+    assert run("deploy", str(project), "-o", "good", cwd=tmp_path)[0] == 0
+    edit(project)
+    rc, _, err = run("deploy", str(project), "-o", "d1", cwd=tmp_path)
+    assert_clean_error(rc, err, *words)
+    assert not (tmp_path / "d1").exists()
+    for name in ("pbdcae.bit", "pbdcae.hwh"):         # the same damage in a deploy folder reused later
+        shutil.copyfile(project / "bitstream" / name, tmp_path / "good" / "overlay" / name)
+    rc, _, err = run("deploy", str(project), "-o", "d2", "--bitstream-from", "good", cwd=tmp_path)
+    assert_clean_error(rc, err, *[w.replace("this project's", "deploy.json's") for w in words])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good", "hls"]
 
 
 @pytest.mark.parametrize("case,needle", [("noboard", "exported without --board"), ("dcae", "host/lstm.npz"),
@@ -211,12 +278,6 @@ def test_dry_run_of_a_project_that_loads_and_streams_its_weights(lab, tmp_path):
         assert p.returncode == 0, p.stdout + p.stderr
         steps[backend] = [ln for ln in p.stdout.splitlines() if ln.startswith("step ")]
     assert len(steps["csim"]) == 6 and steps["csim"] == steps["golden"]
-
-
-HWH_ARCH = HWH.replace("</MODULES>", """  <MODULE INSTANCE="pbdcae_arch" MODTYPE="xlconstant"><PARAMETERS>
-    <PARAMETER NAME="CONST_WIDTH" VALUE="32"/><PARAMETER NAME="CONST_VAL" VALUE="{arch}"/>
-  </PARAMETERS></MODULE>
-</MODULES>""")
 
 
 @pytest.fixture(scope="module")

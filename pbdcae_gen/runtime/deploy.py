@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import shutil
 import sysconfig
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import golden
@@ -35,27 +34,9 @@ from ..common.outputs import check_output
 from ..hls import csim
 from ..hls.project import project_id
 from .cpu_encoder import layer_specs, write_specs
+from .overlay_files import check_bitstream, check_hwh, same_id
 
 PYNQ_IMAGE = "PYNQ 3.0.1 (Python 3.10, numpy) or newer on a ZCU102/ZCU104/Ultra96-V2/KV260/PYNQ-Z2 image"
-
-
-def hwh_project_id(hwh: Path) -> str | None:
-    """CONST_VAL of the pbdcae_id cell in a hardware handoff, or None; raises on unreadable XML."""
-    return hwh_constant(hwh, "pbdcae_id")
-
-
-def hwh_constant(hwh: Path, instance: str) -> str | None:
-    """CONST_VAL of the xlconstant cell `instance` in a hardware handoff, or None."""
-    try:
-        root = ET.parse(hwh).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise PbdcaeError(f"{hwh}: not a readable hardware handoff ({exc})") from None
-    for mod in root.iter("MODULE"):
-        if mod.get("INSTANCE") == instance:
-            for par in mod.iter("PARAMETER"):
-                if par.get("NAME") == "CONST_VAL":
-                    return par.get("VALUE")
-    return None
 
 
 def read_deploy_manifest(folder: str | Path) -> dict:
@@ -74,13 +55,6 @@ def read_deploy_manifest(folder: str | Path) -> dict:
     return info
 
 
-def _same_id(a, b) -> bool:
-    try:
-        return int(a, 16) == int(b, 16)
-    except (TypeError, ValueError):
-        return False
-
-
 def overlay_source(project: str, man: dict, other: str) -> tuple[dict, dict[str, Path]]:
     """(OTHER's deploy.json, {role: file}) of the fabric a project deploys onto with --bitstream-from:
     OTHER's overlay (bitstream + hwh) or, for a dry-run OTHER, its C-sim module; refused in one
@@ -88,7 +62,7 @@ def overlay_source(project: str, man: dict, other: str) -> tuple[dict, dict[str,
     folding, storage and ROM constants: the new bundle's weights and thresholds load at start)."""
     info = read_deploy_manifest(other)
     mine, theirs = man.get("arch_id"), info.get("arch_id")
-    if not _same_id(mine, theirs):
+    if not same_id(mine, theirs):
         raise PbdcaeError(f"{project}: arch id {mine or 'missing'}, but the overlay of {other} is arch id "
                           f"{theirs or 'missing'} (another architecture, folding, storage or ROM constants): "
                           f"export with its folding and `weights` runtime, or build a bitstream of its own")
@@ -100,20 +74,10 @@ def overlay_source(project: str, man: dict, other: str) -> tuple[dict, dict[str,
         if f is None or not f.is_file():
             raise PbdcaeError(f"{other}: its {role} file {rel or '(none listed)'} is missing (deploy it again)")
         files[role] = f
-    if info["bitstream"]:
-        got = hwh_constant(files["hwh"], "pbdcae_arch")          # refuses an unreadable handoff first
-        if not _has_encoder(files["hwh"]):
-            raise PbdcaeError(f"{files['hwh']}: no pbdcae_encoder IP named 'encoder' (not this tool's block design)")
-        if got is not None and not _same_id(got, mine):
-            raise PbdcaeError(f"{files['hwh']}: pbdcae_arch {got}, but {other}/deploy.json says {theirs} "
-                              f"(the overlay was replaced: deploy it again)")
+    if info["bitstream"]:       # the files as they are now, not as deploy.json remembers them
+        check_bitstream(files["bitstream"], man.get("part"))
+        check_hwh(files["hwh"], project_id=None, arch_id=theirs, whose=f"{other}/deploy.json's")
     return info, files
-
-
-def _has_encoder(hwh: Path) -> bool:
-    root = ET.parse(hwh).getroot()
-    return any(m.get("INSTANCE") == "encoder" and "pbdcae_encoder" in (m.get("MODTYPE") or m.get("VLNV") or "")
-               for m in root.iter("MODULE"))
 
 
 def _copy_cpu_encoder(bundle_path: Path, dest: Path) -> None:
@@ -152,12 +116,8 @@ def deploy(project: str, out: str, no_bitstream: bool = False, force: bool = Fal
             if not f.is_file():
                 raise PbdcaeError(f"{f}: missing (run make ip && make bitstream in {project} on the lab machine, "
                                   f"or deploy with `no_bitstream` for a dry run with the C-sim)")
-        got = hwh_project_id(hwh)
-        if not _has_encoder(hwh):
-            raise PbdcaeError(f"{hwh}: no pbdcae_encoder IP named 'encoder' (not this tool's block design)")
-        if got is None or want_id is None or int(got, 16) != int(want_id, 16):
-            raise PbdcaeError(f"{hwh}: project id {got or 'missing'}, this project's is {want_id} "
-                              f"(a bitstream from another project or export: re-run make bitstream)")
+        check_bitstream(bit, man.get("part"))
+        check_hwh(hwh, project_id=want_id or "missing", arch_id=man.get("arch_id"), whose="this project's")
     clock = pl_clock(proj, man, not no_bitstream)
     if other is not None:                # the overlay's clock is the one the fabric runs at
         clock = {"clock_mhz": other["clock_mhz"], "clock_mhz_planned": man.get("clock_mhz"),
