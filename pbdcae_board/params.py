@@ -1,11 +1,14 @@
 """The parameter image: the weights a bitstream does not hold as constants, in the DDR buffer its
-read_params process reads (weight_storage.h: read_weight_words), and the load protocol that
+read_params process reads (weight_storage.h: read_weight_words, ParamReader), and the load protocol that
 puts them on chip.  numpy only: the board's driver builds the image from the deployed bundle,
 the generator from the same function for the C-sim, so both hand the fabric the same words.
 
 Layout: for each layer of the layout in order, its NF x SF weight words, word index nf * SF + sf;
 word bit pe * SIMD + j is the weight of output channel nf * PE + pe, input lane sf * SIMD + j
-(1 = +1), the word zero-padded to BEATS = ceil(PE * SIMD / 64) little-endian 64-bit words.
+(1 = +1).  The words are packed densely, lowest bits first: word i is bits [i * B, i * B + B) of
+the entry (B = PE * SIMD), which is ceil(NF * SF * B / 64) little-endian 64-bit words, the last
+zero-padded: a streamed layer moves its payload rounded up to one beat a frame, not a beat or
+more per word.
 
 The layout (deploy.json / project.json "params"): [{"layer", "pe", "simd", "storage", "offset",
 "words"}], offset and words in 64-bit words; storage 'ram' or 'uram' (loaded once, in the load
@@ -39,21 +42,23 @@ MODE_RUN, MODE_LOAD = 0, 1
 LOADED = ("ram", "uram")
 
 
-def beats(pe: int, simd: int) -> int:
-    return -(-pe * simd // BEAT_BITS)
+def packed_words(words: int, bits: int) -> int:
+    """64-bit image words of `words` weight words of `bits` bits, packed densely."""
+    return -(-words * bits // BEAT_BITS)
 
 
 def weight_words(weights: np.ndarray, pe: int, simd: int) -> np.ndarray:
-    """One layer's words as uint64 (NF * SF * beats,), from its (out channels, fan-in) +-1 weights."""
+    """One layer's image words as uint64 (packed_words(NF * SF, PE * SIMD),), from its (out
+    channels, fan-in) +-1 weights: the NF * SF words of PE * SIMD bits, packed densely."""
     w = np.asarray(weights) > 0
     h, fan_in = w.shape
     if h % pe or fan_in % simd:
         raise ValueError(f"PE={pe} / SIMD={simd} do not divide the {h} x {fan_in} weights")
-    nf, sf, nb = h // pe, fan_in // simd, beats(pe, simd)
-    bits = w.reshape(nf, pe, sf, simd).transpose(0, 2, 1, 3).reshape(nf * sf, pe * simd)
-    padded = np.zeros((nf * sf, nb * BEAT_BITS), dtype=bool)
-    padded[:, :pe * simd] = bits
-    return np.packbits(padded, axis=1, bitorder="little").view("<u8").reshape(-1).astype(np.uint64)
+    nf, sf = h // pe, fan_in // simd
+    bits = w.reshape(nf, pe, sf, simd).transpose(0, 2, 1, 3).reshape(-1)      # word after word
+    padded = np.zeros(packed_words(nf * sf, pe * simd) * BEAT_BITS, dtype=bool)
+    padded[:bits.size] = bits
+    return np.packbits(padded, bitorder="little").view("<u8").astype(np.uint64)
 
 
 def hw_thresholds(thresholds: np.ndarray, fan_in: int, domain: str) -> np.ndarray:
@@ -87,7 +92,7 @@ def layout(layers: list[tuple[str, int, int, int, int, str]],
     channels, bits, domain)] -> the layout entries with their offsets: weights, then thresholds."""
     out, at = [], 0
     for name, h, fan_in, pe, simd, storage in layers:
-        n = (h // pe) * (fan_in // simd) * beats(pe, simd)
+        n = packed_words((h // pe) * (fan_in // simd), pe * simd)
         out.append({"layer": name, "pe": pe, "simd": simd, "storage": storage, "offset": at, "words": n})
         at += n
     for name, h, bits, domain in thresholds:

@@ -110,15 +110,23 @@ def test_loop_control_top_and_stream_slices_are_their_counts():
     assert R.axilite_cost([R.CTRL_REGISTER_BITS]) == R.Cost(lut=1, ff=54)
     # the top of a 2-pixel-beat plan of 17 processes: those, plus 2 LUT and 2 FF of sync a process
     assert R.top_cost([64, 32], [11], 17) == R.Cost(lut=1 + 85 + 45 + 34, ff=54 + 164 + 84 + 34)
-    # read_params for fc1 streamed at SIMD 784 (16,384 words of 13 beats) and its thresholds (1,024
-    # words of one beat): the m_axi adapter (assumed figures), then per loop the beat register
-    # (832 and 64 bits, one LUT a bit) and its control: fc1's loop over 212,992 beats (18 bits:
-    # 18 + 4 LUT), the unsigned beat index (32 + 7), 1 valid bit, FSM 7 / 4, two ports; the
-    # thresholds' loop over 1,024 (11 bits: 11 + 3), no beat index
-    r = R.params_reader_cost([(784, 16384), (14, 1024)])
+    # read_params for fc1 streamed at SIMD 784 (16,384 words packed into 200,704 beats) and its
+    # thresholds (1,024 words, one a beat): the m_axi adapter (assumed figures), then fc1's gearbox
+    # Gearbox<64, 784>, an 848-bit register whose beat lands at one of 784 / gcd(64, 784) = 49
+    # slots (3 LUT levels of 4:1, one LUT a bit each, plus the keep-or-load choice) and its loop
+    # over 200,704 beats (18 bits: 18 + 4 LUT), the fill level (53 slots: 6 bits, 6 + 1), 1 valid
+    # bit, FSM 7 / 4, two ports; the thresholds' loop over 1,024 (11 bits: 11 + 3) taking 14 bits
+    # of each beat, no mux
+    r = R.params_reader_cost([(784, 16384)], [(14, 1024)])
     assert r["m_axi adapter"] == R.Cost(lut=R.MAXI_LUT, ff=R.MAXI_FF, bram18=R.MAXI_BRAM18)
-    assert r["word 0"] == R.Cost(lut=832 + 22 + 39 + 1 + 7 + 4, ff=832 + 18 + 32 + 1 + 4)
-    assert r["word 1"] == R.Cost(lut=64 + 14 + 1 + 7 + 4, ff=64 + 11 + 1 + 4)
+    assert r["weights 0"] == R.Cost(lut=848 * 4 + 22 + 7 + 1 + 7 + 4, ff=848 + 18 + 6 + 1 + 4)
+    assert r["thresholds 0"] == R.Cost(lut=14 + 1 + 7 + 4, ff=14 + 11 + 1 + 4)
+    # words of at most 64 bits: the beats go out as read (a 64-bit register), the layer unpacks:
+    # fc1 of the ultra96v2's 100-fps plan, 16 bits (slot 0 only: a beat lands in an empty buffer)
+    assert R.params_reader_cost([(16, 802816)])["weights 0"] == R.Cost(ff=64) + R.loop_control(200704, (), 2, 2)
+    assert R.unpacker_cost(16) == R.Cost(lut=80, ff=80) + R.counter_cost(3)
+    # 49 bits: 49 landing slots (3 levels), the fill level 0..112 in 7 bits (7 + 3 LUT)
+    assert R.unpacker_cost(49).lut == 113 * (1 + 3) + 7 + 3 and R.unpacker_cost(65) == R.Cost()
     # a LUTRAM registers its read port; a block RAM does not
     assert R.memory_cost(24, 100, "lutram") == R.Cost(lut=24 * 2, ff=24)
     assert R.memory_cost(24, 100, "bram").ff == 0

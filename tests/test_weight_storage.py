@@ -51,14 +51,18 @@ def test_parameter_image_words():
     w = np.array([[1, -1, -1, 1], [1, 1, -1, -1]])
     words = params.weight_words(w, 2, 2)
     # sf=0: ch0 lanes 0,1 = 1,0 -> bits 0,1; ch1 lanes 0,1 = 1,1 -> bits 2,3: 0b1101
-    # sf=1: ch0 lanes 2,3 = 0,1; ch1 lanes 2,3 = 0,0: 0b0010
-    assert words.dtype == np.uint64 and list(words) == [0b1101, 0b0010]
-    # 70 bits a word: two 64-bit beats, lowest first
+    # sf=1: ch0 lanes 2,3 = 0,1; ch1 lanes 2,3 = 0,0: 0b0010, packed above it in the same beat
+    assert words.dtype == np.uint64 and list(words) == [0b0010_1101]
+    # 70 bits a word: one word fills a beat and 6 bits of the next, lowest first
     w2 = np.ones((1, 70), int)
     assert list(params.weight_words(w2, 1, 70)) == [2**64 - 1, 0b111111]
+    # three words of 30 bits: 90 bits, two beats; word 2 crosses from bit 60 of beat 0 into beat 1
+    w3 = np.zeros((1, 90), int) - 1
+    w3[0, 60:64] = w3[0, 64:66] = 1
+    assert list(params.weight_words(w3, 1, 30)) == [0xF << 60, 0b11]
     assert params.layout([("a", 2, 4, 2, 2, "ram"), ("b", 1, 70, 1, 70, "ddr")]) == [
-        {"layer": "a", "pe": 2, "simd": 2, "storage": "ram", "offset": 0, "words": 2},
-        {"layer": "b", "pe": 1, "simd": 70, "storage": "ddr", "offset": 2, "words": 2}]
+        {"layer": "a", "pe": 2, "simd": 2, "storage": "ram", "offset": 0, "words": 1},
+        {"layer": "b", "pe": 1, "simd": 70, "storage": "ddr", "offset": 1, "words": 2}]
 
 
 def _tiny():
@@ -67,7 +71,7 @@ def _tiny():
 
 def test_storage_forms_cost_what_their_memory_holds():
     bundle = _tiny()
-    fold = {"fc1": Fold(37, 4)}                  # 148-bit words: 3 beats
+    fold = {"fc1": Fold(37, 4)}                  # 148-bit words: 35 of them packed into 81 beats
     rom = make_plan(bundle, fold, board="zcu104")
     uram = make_plan(bundle, fold, board="zcu104", storage={"fc1": "uram"})
     ddr = make_plan(bundle, fold, board="zcu104", storage={"fc1": "ddr"})
@@ -75,10 +79,10 @@ def test_storage_forms_cost_what_their_memory_holds():
     assert plan_cost(uram).total.uram == 37 and plan_cost(rom).total.uram == 0
     # then its thresholds, loaded: 37 words of an 8-bit threshold (fan-in 140: popcount 0..141)
     assert ddr.matrix("fc1").rom_impl == "none" and ddr.param_layout() == [
-        {"layer": "fc1", "pe": 37, "simd": 4, "storage": "ddr", "offset": 0, "words": 35 * 3},
-        {"layer": "fc1", "kind": "thresholds", "bits": 8, "domain": "popcount", "offset": 105, "words": 37}]
-    # DDR at 51.2 bits a cycle: 35 words x 192 bits take 132 cycles, longer than the 35 iterations
-    assert ddr.matrix("fc1").cycles == 132 and rom.matrix("fc1").cycles == 35
+        {"layer": "fc1", "pe": 37, "simd": 4, "storage": "ddr", "offset": 0, "words": 81},
+        {"layer": "fc1", "kind": "thresholds", "bits": 8, "domain": "popcount", "offset": 81, "words": 37}]
+    # DDR at 51.2 bits a cycle: 81 beats (5,180 bits) take 102 cycles, longer than the 35 iterations
+    assert ddr.matrix("fc1").cycles == 102 and rom.matrix("fc1").cycles == 35
 
 
 def test_storage_refusals_are_one_line():
@@ -93,7 +97,8 @@ def test_storage_refusals_are_one_line():
 
 @pytest.fixture(scope="module")
 def mixed_project(tmp_path_factory):
-    """tiny with every storage form: conv1 loaded RAM, conv2 UltraRAM, fc1 DDR (3-beat words), fc2 ROM."""
+    """tiny with every storage form: conv1 loaded RAM (3-bit words the layer unpacks), conv2 UltraRAM
+    (105-bit words read_params cuts), fc1 DDR (148-bit words across beats), fc2 ROM."""
     bundle = _tiny()
     plan = make_plan(bundle, {"conv2": Fold(7, 15), "fc1": Fold(37, 4)}, board="zcu104",
                      storage={"conv1": "ram", "conv2": "uram", "fc1": "ddr"})
@@ -107,14 +112,16 @@ def test_every_storage_form_is_bit_exact_in_csim(mixed_project):
     out, bundle, plan = mixed_project
     src = (out / "src" / "layers.cpp").read_text()
     assert "BIND_STORAGE variable=weights.words type=ram_1p impl=uram" in src
-    assert "StreamedWeights<fc1_cfg>" in src and "const fc2_rom weights = {};" in src
+    # the weight stream is the mvau's own argument (no struct holds it), fc2's ROM a memory policy
+    assert "mvau<fc1_cfg>(in, out, weights_in, activation);" in src and "const fc2_rom weights = {};" in src
+    assert "hls::stream<ap_uint<148> >& weights_in" in src and "hls::stream<ap_uint<64> >& weights_in" in src
     # only the ROM layer has ROM files: one per PE
     assert sorted(p.name for p in (out / "src" / "weights").glob("*_pe*.inc")) == ["fc2_pe0.inc"]
-    assert "read_weight_words<148, 35>(params + 51, fc1_weights)" in src   # conv1 45 words, conv2 3 x 2 beats
+    assert "read_weight_words<148, 35>(params + 8, fc1_weights)" in src    # conv1 45 x 3 bits, conv2 3 x 105
     top = (out / "src" / "pbdcae_encoder.cpp").read_text()
-    # 156 weight words, then the loaded thresholds, a word a channel: conv1 5, conv2 7, fc1 37
-    assert "#pragma HLS INTERFACE m_axi port=params offset=slave bundle=gmem depth=205" in top
-    assert "if (mode == LoadMode) read_weight_words<8, 37>(params + 168, fc1_thresholds)" in src
+    # 89 weight words, then the loaded thresholds, a word a channel: conv1 5, conv2 7, fc1 37
+    assert "#pragma HLS INTERFACE m_axi port=params offset=slave bundle=gmem depth=138" in top
+    assert "if (mode == LoadMode) read_threshold_words<8, 37>(params + 101, fc1_thresholds)" in src
     assert "static LoadedThresholdActivation<conv1_cfg>" in src and "PassThroughActivation<fc2_cfg>" in src
     rc, text = csim.run_testbench(out)
     assert rc == 0, text
@@ -131,7 +138,7 @@ def test_csim_reads_the_image_it_is_given(mixed_project):
     assert np.array_equal(sim.run_top(frame), want)
     image = params.image(bundle, plan.param_layout())
     bad = image.copy()
-    bad[51:156] ^= np.uint64(0xFFFF)            # fc1's streamed words: read again every frame
+    bad[8:89] ^= np.uint64(0xFFFF)              # fc1's streamed words: read again every frame
     sim.set_params(bad)
     assert not np.array_equal(sim.run_top(frame), want)
     sim.set_params(image)
@@ -140,7 +147,7 @@ def test_csim_reads_the_image_it_is_given(mixed_project):
     spoiled = image.copy()
     sim.set_params(image)
     sim.run_top(frame)                           # the load run
-    spoiled[:45] = 0
+    spoiled[:3] = 0
     sim.module.set_params(spoiled)               # mode = load again: now conv1 reloads zeros
     assert not np.array_equal(sim.run_top(frame), want)
     sim.set_params(image)
@@ -199,8 +206,8 @@ def test_threshold_words_of_the_parameter_image():
     with pytest.raises(ValueError, match=r"threshold of channel 0 is -17 in the sum domain, outside"):
         params.threshold_words(np.array([-17]), 9, 5, "sum")
     assert params.layout([("a", 2, 4, 2, 2, "ram")], [("a", 2, 3, "popcount")]) == [
-        {"layer": "a", "pe": 2, "simd": 2, "storage": "ram", "offset": 0, "words": 2},
-        {"layer": "a", "kind": "thresholds", "bits": 3, "domain": "popcount", "offset": 2, "words": 2}]
+        {"layer": "a", "pe": 2, "simd": 2, "storage": "ram", "offset": 0, "words": 1},
+        {"layer": "a", "kind": "thresholds", "bits": 3, "domain": "popcount", "offset": 1, "words": 2}]
 
 
 def test_arch_id_hashes_thresholds_only_where_they_are_constants():

@@ -1,7 +1,9 @@
 // Matrix-vector unit: binary weights times a streamed input vector, one unit for
 // every conv and dense layer.  What becomes of an accumulator is the activation
 // policy (activations.h: threshold -> bits, constant or loaded, pass-through -> integers); where the
-// weights live is the weight-storage policy (weight_storage.h: ROM, loaded RAM, DDR stream).
+// weights live is the weight-storage policy (weight_storage.h: ROM, loaded RAM), or, for weights
+// streamed from DDR, the weight stream itself (weight_storage.h WeightPort: `weights` is then the
+// hls::stream read_params feeds, passed as an argument as finn-hlslib passes its weight streams).
 #ifndef PBDCAE_MVAU_H
 #define PBDCAE_MVAU_H
 #include "activations.h"
@@ -49,6 +51,7 @@ void mvau(hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& in,
     typename Mac::acc_t acc[Cfg::PE];
 #pragma HLS ARRAY_PARTITION variable=acc complete
     ap_uint<OutWordBits> out_word = 0;
+    WeightPort<Cfg, Weights> port;                 // a stream's unpacker state; nothing for a memory
     unsigned sf = 0, nf = 0;
     unsigned tile = 0;                             // nf * SF + sf, counted rather than multiplied
     for (unsigned i = 0; i < Cfg::NumVectors * NF * SF; i++) {
@@ -63,7 +66,7 @@ void mvau(hls::stream<ap_uint<Cfg::SIMD * Cfg::LaneBits> >& in,
         }
         ap_uint<Cfg::SIMD> w[Cfg::PE];
 #pragma HLS ARRAY_PARTITION variable=w complete
-        weights.fetch(tile, w);
+        port.fetch(weights, tile, w);
         for (unsigned pe = 0; pe < Cfg::PE; pe++) {
 #pragma HLS UNROLL
             typename Mac::acc_t partial = Mac::dot(w[pe], x);

@@ -7,10 +7,10 @@
 //
 // A ROM keeps every word on chip as constants of the bitstream (weights/<layer>_rom.h, generated:
 // one memory per PE, each initialized from its own file); LoadedWeights keeps them in on-chip RAM
-// (block RAM, LUTRAM or UltraRAM) written at start by the load protocol; StreamedWeights takes
-// them from DDR as one PE*SIMD-bit stream word per cycle, which read_params (the one m_axi reader
-// of the top) fetches every frame: how a layer whose ROM does not fit (FC1 of the paper: about
-// 400 BRAM36) leaves the chip.
+// (block RAM, LUTRAM or UltraRAM) written at start by the load protocol; weights streamed from DDR
+// are a stream argument of the mvau (WeightPort), one PE*SIMD-bit word per cycle unpacked from the
+// dense beats read_params (the one m_axi reader of the top) fetches every frame: how a layer whose
+// ROM does not fit (FC1 of the paper: about 400 BRAM36) leaves the chip.
 #ifndef PBDCAE_WEIGHT_STORAGE_H
 #define PBDCAE_WEIGHT_STORAGE_H
 #include "lane_mac.h"
@@ -61,21 +61,94 @@ ap_uint<Cfg::SIMD> weight_word(const typename RomShape<Cfg>::limb_t limbs[Cfg::L
     return wide;  // lanes beyond SIMD are zero padding and drop here
 }
 
+// The parameter image's word: the m_axi port of pbdcae_encoder reads 64 bits a beat.
+typedef ap_uint<64> ParamWord;
+static const unsigned ParamBits = 64;
+static const unsigned LoadMode = 1;   // the `mode` register: 1 loads the RAM layers and thresholds, then runs a frame
+
+// A layer's weight words in the parameter image are packed densely (pbdcae_board/params.py): word i
+// of Bits bits is bits [i * Bits, i * Bits + Bits) of the entry, whose last beat is zero-padded, so
+// a frame moves ceil(Words * Bits / 64) beats, the payload's size.  The m_axi reads stay one beat per
+// iteration, unconditional (UG1448 214-232: a conditional access keeps Vitis from bursting); whoever
+// reads more than one word per beat unpacks:
+//   Bits <= 64  read_params forwards the beats; the layer takes a beat when it holds fewer than
+//               Bits bits (WordUnpacker), at most one a cycle, and cuts one word a cycle;
+//   Bits > 64   read_params cuts whole words (at most one per beat), the layer takes one a cycle.
+template <unsigned Bits>
+struct PackedWords {
+    static const bool LayerUnpacks = Bits <= ParamBits;
+    static const unsigned StreamBits = LayerUnpacks ? ParamBits : Bits;   // the stream read_params feeds
+    typedef ap_uint<StreamBits> stream_t;
+};
+
+// The gearbox between beats of In bits and words of Out bits, In >= Out or In < Out, one beat in
+// and at most one word out per step or the reverse.  The fill level is a multiple of G =
+// gcd(In, Out) bits, so a beat lands at one of Out / G slots (a bounded shifter), at slot 0 alone
+// when Out divides In.  Bits at and above the fill level are zero (shifts bring in zeros), so a
+// beat is ORed in.  State only: the stream is each step's argument.
+template <unsigned In, unsigned Out>
+struct Gearbox {
+    static const unsigned G = gcd(In, Out), InSlots = In / G, OutSlots = Out / G;
+    ap_uint<In + Out> buf;
+    ap_uint<value_bits(InSlots + OutSlots)> fill;   // buffered G-bit slots, < InSlots + OutSlots
+
+    Gearbox() : buf(0), fill(0) {}
+    bool has_word() const { return fill >= OutSlots; }
+    void put(ap_uint<In> beat) {
+#pragma HLS INLINE
+        // only while fewer than Out bits are buffered: OutSlots positions
+        if (OutSlots == 1) {
+            buf = beat;
+        } else {
+            ap_uint<index_bits(OutSlots)> slot = fill;
+            buf |= ap_uint<In + Out>(beat) << (slot * G);
+        }
+        fill += InSlots;
+    }
+    ap_uint<Out> take() {
+#pragma HLS INLINE
+        ap_uint<Out> w = buf.range(Out - 1, 0);
+        buf >>= Out;
+        fill -= OutSlots;
+        return w;
+    }
+};
+
+// The layer's end of a weight-word stream from read_params: next() is one Bits-bit word a call.
+template <unsigned Bits, bool LayerUnpacks = PackedWords<Bits>::LayerUnpacks>
+struct WordUnpacker {
+    Gearbox<ParamBits, Bits> box;
+    ap_uint<Bits> next(hls::stream<ParamWord>& in) {
+#pragma HLS INLINE
+        if (!box.has_word()) box.put(in.read());   // at most one beat: 64 >= Bits
+        return box.take();
+    }
+};
+template <unsigned Bits>
+struct WordUnpacker<Bits, false> {
+    ap_uint<Bits> next(hls::stream<ap_uint<Bits> >& in) {
+#pragma HLS INLINE
+        return in.read();
+    }
+};
+
 // Weights in on-chip RAM, written at start by the load protocol (pbdcae_board/params.py): one
 // RAM per PE of ap_uint<SIMD> words (nothing to initialize, so no limb padding), NF*SF deep, in
 // block RAM, LUTRAM or UltraRAM as the generated BIND_STORAGE says.  load() takes the layer's
-// NF*SF words of PE*SIMD bits (PE weight words, pe 0 lowest) in index order.
+// NF*SF words of PE*SIMD bits (PE weight words, pe 0 lowest) in index order, packed (PackedWords).
 template <class Cfg>
 struct LoadedWeights {
     static const unsigned Words = (Cfg::MatrixH / Cfg::PE) * (Cfg::MatrixW / Cfg::SIMD);
-    typedef ap_uint<Cfg::PE * Cfg::SIMD> word_t;
+    static const unsigned WordBits = Cfg::PE * Cfg::SIMD;
+    typedef typename PackedWords<WordBits>::stream_t stream_t;
 
     ap_uint<Cfg::SIMD> words[Cfg::PE][Words];
 
-    void load(hls::stream<word_t>& in) {
+    void load(hls::stream<stream_t>& in) {
+        WordUnpacker<WordBits> unpack;
         for (unsigned i = 0; i < Words; i++) {
 #pragma HLS PIPELINE II=1
-            word_t w = in.read();
+            ap_uint<WordBits> w = unpack.next(in);
             for (unsigned pe = 0; pe < Cfg::PE; pe++) {
 #pragma HLS UNROLL
                 words[pe][i] = w.range(pe * Cfg::SIMD + Cfg::SIMD - 1, pe * Cfg::SIMD);
@@ -92,17 +165,27 @@ struct LoadedWeights {
     }
 };
 
-// Weights streamed from DDR: every fetch takes the next PE*SIMD-bit word that read_params
-// writes (index order, NF*SF words a frame for a dense layer); the FIFO between them, sized by
-// the generator, rides out the DDR latency.  index is implied by the order.
-template <class Cfg>
-struct StreamedWeights {
-    typedef ap_uint<Cfg::PE * Cfg::SIMD> word_t;
-    hls::stream<word_t>& in;
-
-    void fetch(unsigned, ap_uint<Cfg::SIMD> w[Cfg::PE]) {
+// How the mvau gets each cycle's PE weight words from its `weights` argument.  A memory policy
+// (a ROM, LoadedWeights) fetches by index; a stream from read_params (weights streamed from DDR)
+// is the mvau's own function argument, as finn-hlslib's Matrix_Vector_Activate_Stream_Batch takes
+// its weight stream, and is read here in index order, unpacked: the port holds only the
+// unpacker's state, never the stream.
+template <class Cfg, class Weights>
+struct WeightPort {
+    void fetch(Weights& weights, unsigned index, ap_uint<Cfg::SIMD> w[Cfg::PE]) {
 #pragma HLS INLINE
-        word_t word = in.read();
+        weights.fetch(index, w);
+    }
+};
+template <class Cfg, class Word>
+struct WeightPort<Cfg, hls::stream<Word> > {
+    static const unsigned WordBits = Cfg::PE * Cfg::SIMD;
+    static_assert(Word::width == PackedWords<WordBits>::StreamBits,
+                  "WeightPort: a weight stream carries PackedWords<PE * SIMD>::stream_t");
+    WordUnpacker<WordBits> unpack;
+    void fetch(hls::stream<Word>& in, unsigned, ap_uint<Cfg::SIMD> w[Cfg::PE]) {
+#pragma HLS INLINE
+        ap_uint<WordBits> word = unpack.next(in);
         for (unsigned pe = 0; pe < Cfg::PE; pe++) {
 #pragma HLS UNROLL
             w[pe] = word.range(pe * Cfg::SIMD + Cfg::SIMD - 1, pe * Cfg::SIMD);
@@ -110,31 +193,46 @@ struct StreamedWeights {
     }
 };
 
-// The parameter image's word: the m_axi port of pbdcae_encoder reads 64 bits a beat.
-typedef ap_uint<64> ParamWord;
-static const unsigned LoadMode = 1;   // the `mode` register: 1 loads the RAM layers and thresholds, then runs a frame
-
-// read_params' loop for one image entry: Words words of Bits bits (a layer's weight words, or
-// its thresholds, one a word: activations.h LoadedThresholdActivation), each from ceil(Bits / 64)
-// consecutive words of the image (lowest bits first), in one burst-friendly sequential loop.
-template <unsigned Bits, unsigned Words>
-void read_weight_words(const ParamWord* image, hls::stream<ap_uint<Bits> >& out) {
-    const unsigned Beats = (Bits + 63) / 64;
-    ap_uint<64 * Beats> word = 0;
-    unsigned beat = 0;
-    for (unsigned i = 0; i < Words * Beats; i++) {
+// read_params' loop for one layer's weight entry: Words words of Bits bits, packed, in
+// ceil(Words * Bits / 64) beats, one beat an iteration (a sequential, unconditional read: one
+// burst-friendly loop).  Bits <= 64: the beats go out as they are; Bits > 64: cut into words.
+template <unsigned Bits, unsigned Words, bool LayerUnpacks = PackedWords<Bits>::LayerUnpacks>
+struct ParamReader {
+    static const unsigned Beats = (unsigned)((1ull * Bits * Words + ParamBits - 1) / ParamBits);
+    static void read(const ParamWord* image, hls::stream<ParamWord>& out) {
+        for (unsigned i = 0; i < Beats; i++) {
 #pragma HLS PIPELINE II=1
-        ParamWord b = image[i];
-        if (Beats == 1) {
-            word = b;
-        } else {
-            // shift the beat in from the top: after Beats beats, beat 0 sits in bits 63:0
-            word = (word >> 64) | (ap_uint<64 * Beats>(b) << (64 * (Beats - 1)));
+            out.write(image[i]);
         }
-        if (++beat == Beats) {
-            beat = 0;
-            out.write(word.range(Bits - 1, 0));
+    }
+};
+template <unsigned Bits, unsigned Words>
+struct ParamReader<Bits, Words, false> {
+    static const unsigned Beats = (unsigned)((1ull * Bits * Words + ParamBits - 1) / ParamBits);
+    static void read(const ParamWord* image, hls::stream<ap_uint<Bits> >& out) {
+        Gearbox<ParamBits, Bits> box;
+        for (unsigned i = 0; i < Beats; i++) {
+#pragma HLS PIPELINE II=1
+            box.put(image[i]);                       // Bits > 64: fewer than Bits bits are buffered here
+            if (box.has_word()) out.write(box.take());
         }
+    }
+};
+
+template <unsigned Bits, unsigned Words>
+void read_weight_words(const ParamWord* image, hls::stream<typename PackedWords<Bits>::stream_t>& out) {
+#pragma HLS INLINE
+    ParamReader<Bits, Words>::read(image, out);
+}
+
+// read_params' loop for one layer's thresholds: Words words of Bits <= 64 bits (activations.h
+// LoadedThresholdActivation), one a beat in its low bits; read once, in the load run.
+template <unsigned Bits, unsigned Words>
+void read_threshold_words(const ParamWord* image, hls::stream<ap_uint<Bits> >& out) {
+    static_assert(Bits <= ParamBits, "read_threshold_words: one threshold a 64-bit word");
+    for (unsigned i = 0; i < Words; i++) {
+#pragma HLS PIPELINE II=1
+        out.write(image[i].range(Bits - 1, 0));
     }
 }
 

@@ -191,10 +191,13 @@ class Mvau(StageKind):
             # word after its cascade's output mux
             parts["weight read register"] = R.Cost(ff=m.fold.pe * m.limbs * m.limb_bits)
         if m.storage != "rom":
-            # the stream of PE x SIMD-bit words from read_params (streamed: deep enough to ride out
-            # the DDR latency; loaded: Vitis's depth 2), and the word's split into PE weight words
+            # the stream from read_params (streamed: deep enough to ride out the DDR latency;
+            # loaded: Vitis's depth 2), of 64-bit beats where PE x SIMD <= 64, unpacked here
             depth = m.weight_fifo_depth() if m.streamed else 2
-            parts["weight stream"] = R.fifo_cost(depth, m.weight_word_bits, R.SRL_MAX_DEPTH)
+            parts["weight stream"] = R.fifo_cost(depth, m.weight_stream_bits, R.SRL_MAX_DEPTH)
+            unpacker = R.unpacker_cost(m.weight_word_bits)
+            if unpacker != R.Cost():
+                parts["weight unpacker"] = unpacker
         return parts
 
     def view(self, m):
@@ -203,9 +206,9 @@ class Mvau(StageKind):
             f", read latency {m.rom_latency}: registers over a memory spread over the die keep the clock "
             f"(+{m.rom_extra_cycles} in the mvau's pipeline depth, cycle model)" if m.rom_latency else "")
         if m.storage == "ddr":
-            note = (f"streamed from DDR: {m.weight_words:,} words of {m.weight_word_bits} bits a frame "
-                    f"({m.param_beats} 64-bit beats each), {m.ddr_cycles():,} cycles at the HP port "
-                    f"(estimate) against {m.num_vectors * m.nf * m.sf:,} iterations")
+            note = (f"streamed from DDR: {m.weight_words:,} words of {m.weight_word_bits} bits a frame, packed "
+                    f"into {m.param_words:,} 64-bit beats ({m.param_words * 8:,} bytes), {m.ddr_cycles():,} "
+                    f"cycles at the HP port (estimate) against {m.num_vectors * m.nf * m.sf:,} iterations")
         elif m.storage == "uram":
             c = R.weight_rom_cost(mvau_shape(m))
             note = (f"UltraRAM loaded at start: {m.fold.pe} x ({m.fold.simd} bits x {m.weight_words:,} words) "
@@ -220,7 +223,8 @@ class Mvau(StageKind):
                 "includes": [f"weights/{m.name}_rom.h"] if m.storage == "rom" else [],
                 "thresholds": not m.integer_output, "thresholds_loaded": m.thresholds_loaded,
                 "threshold_bits": m.threshold_word_bits, "storage": m.storage,
-                "word_bits": m.weight_word_bits, "weight_fifo": m.weight_fifo_depth() if m.streamed else 2}
+                "word_bits": m.weight_word_bits, "weight_stream_bits": m.weight_stream_bits,
+                "weight_fifo": m.weight_fifo_depth() if m.streamed else 2}
 
     def config(self, m):
         members = [("MatrixW", m.matrix_w, "lanes per input vector" + (" (9 x IFMChannels)" if m.is_conv else "")),
@@ -410,9 +414,9 @@ def plan_cost(plan) -> PlanCost:
     stages = [StageCost(s.name, s.layer, s.kind, kind(s.kind).cost(plan.layer_of(s))) for s in plan.stages]
     if plan.param_layers:
         stages.append(StageCost("read_params", "read_params", "read_params",
-                                R.params_reader_cost([(m.weight_word_bits, m.weight_words) for m in plan.param_layers]
-                                                     + [(m.threshold_word_bits, m.matrix_h) for m in plan.param_layers
-                                                        if m.thresholds_loaded])))
+                                R.params_reader_cost([(m.weight_word_bits, m.weight_words) for m in plan.param_layers],
+                                                     [(m.threshold_word_bits, m.matrix_h) for m in plan.param_layers
+                                                      if m.thresholds_loaded])))
     fifos = {}
     for name, s in zip(plan.stream_names(), plan.stages):
         fifos[name] = R.fifo_cost(plan.fifo_depths.get(name, plan.DEFAULT_DEPTH), s.out_bits, plan.SRL_MAX_DEPTH)

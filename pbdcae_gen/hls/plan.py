@@ -97,9 +97,16 @@ class MatrixLayer:
         return self.fold.pe * self.fold.simd
 
     @property
-    def param_beats(self) -> int:
-        """64-bit words of the parameter image per weight word (weight_storage.h read_weight_words)."""
-        return -(-self.weight_word_bits // PARAM_BEAT_BITS)
+    def weight_stream_bits(self) -> int:
+        """Width of the stream from read_params: 64-bit beats where a weight word is at most a beat
+        (the layer unpacks them), else whole weight words (weight_storage.h PackedWords)."""
+        return max(self.weight_word_bits, PARAM_BEAT_BITS)
+
+    @property
+    def param_words(self) -> int:
+        """64-bit words of the parameter image for the layer's weights, packed densely: the beats
+        read_params moves per pass (weight_storage.h ParamReader; pbdcae_board/params.py)."""
+        return params.packed_words(self.weight_words, self.weight_word_bits)
 
     @property
     def weight_words(self) -> int:
@@ -135,13 +142,14 @@ class MatrixLayer:
         """Cycles the HP port takes to deliver one frame's weight words (estimate from boards.py)."""
         if not self.streamed or self.ddr_bits_per_cycle <= 0:
             return 0
-        bits = self.weight_words * self.param_beats * PARAM_BEAT_BITS * self.num_vectors
+        bits = self.param_words * PARAM_BEAT_BITS * self.num_vectors     # dense beats, the payload rounded up
         return int(np.ceil(bits / self.ddr_bits_per_cycle))
 
     def weight_fifo_depth(self) -> int:
-        """Words of the FIFO between read_params and a streamed mvau: DDR_LATENCY_CYCLES of words at the
-        port's rate (at least 2, the words of one burst the reader has under way)."""
-        per_word = self.param_beats * PARAM_BEAT_BITS / max(self.ddr_bits_per_cycle, 1e-9)
+        """Stream words (weight_stream_bits) of the FIFO between read_params and a streamed mvau:
+        DDR_LATENCY_CYCLES of them at the port's rate (at least 2, the words of one burst the
+        reader has under way)."""
+        per_word = self.weight_stream_bits / max(self.ddr_bits_per_cycle, 1e-9)
         return max(2, int(np.ceil(DDR_LATENCY_CYCLES / per_word)))
 
     @property
@@ -409,8 +417,8 @@ class HardwarePlan:
         widths = [s.in_bits for s in self.stages] + [s.out_bits for s in self.stages]
         widths += [s.in_bits + s.out_bits for s in self.stages if s.kind == "resize"]   # its buffer
         widths += [m.limb_bits * m.limbs for m in self.matrices]
-        # read_weight_words assembles a word of whole 64-bit beats
-        widths += [PARAM_BEAT_BITS * m.param_beats for m in self.param_layers]
+        # the gearbox of a packed weight stream (weight_storage.h Gearbox<64, PE * SIMD>)
+        widths += [PARAM_BEAT_BITS + m.weight_word_bits for m in self.param_layers]
         return max(1024, *widths)
 
     def fps_estimate(self) -> float:

@@ -93,36 +93,40 @@ def stage_views(plan: HardwarePlan) -> list[dict]:
         v["cfg"] = f"{s.layer}_cfg"
         v.update(KINDS[s.kind].view(plan.layer_of(s)))     # the numbers its stages/<kind>.cpp.j2 places
         v.setdefault("includes", [])
-        v["extra_params"] = v["extra_args"] = ""
+        # the stage's ports besides in/out, as data (stage_ports.j2 writes them): a non-ROM mvau
+        # takes its weight stream from read_params, its threshold stream if those are loaded,
+        # and the load protocol's mode where it loads anything
+        v["stream_ports"], v["mode_port"] = [], False
         storage = v.get("storage", "rom")
-        if s.kind == "mvau" and storage != "rom":          # its weight words from read_params
-            v["extra_params"] = f", hls::stream<ap_uint<{v['word_bits']}> >& weights_in"
-            v["extra_args"] = f", {s.layer}_weights"
-            if v["thresholds_loaded"]:                     # and its threshold words, in the load run
-                v["extra_params"] += f", hls::stream<ap_uint<{v['threshold_bits']}> >& thresholds_in"
-                v["extra_args"] += f", {s.layer}_thresholds"
-            if storage != "ddr" or v["thresholds_loaded"]:  # loaded: the load protocol's mode
-                v["extra_params"] += ", unsigned mode"
-                v["extra_args"] += ", mode"
+        if s.kind == "mvau" and storage != "rom":
+            v["stream_ports"].append({"bits": v["weight_stream_bits"], "param": "weights_in",
+                                      "arg": f"{s.layer}_weights"})
+            if v["thresholds_loaded"]:
+                v["stream_ports"].append({"bits": v["threshold_bits"], "param": "thresholds_in",
+                                          "arg": f"{s.layer}_thresholds"})
+            v["mode_port"] = storage != "ddr" or v["thresholds_loaded"]
         views.append(v)
     return views
 
 
 def param_views(plan: HardwarePlan) -> list[dict]:
     """The streams read_params feeds, in the image's order: each param layer's weight words, then
-    each loaded layer's threshold words (read in the load run only); word, count, offset, FIFO."""
+    each loaded layer's threshold words (read in the load run only); word and stream widths (a
+    weight stream carries 64-bit beats where its words are narrower: weight_storage.h
+    PackedWords), words, beats, offset, FIFO."""
     offsets, at = plan.param_offsets(), plan.threshold_offsets()
     out = []
     for m in plan.param_layers:
         depth = m.weight_fifo_depth() if m.streamed else DEFAULT_DEPTH
-        out.append({"layer": m.name, "stream": f"{m.name}_weights", "word_bits": m.weight_word_bits,
-                    "count": m.weight_words, "offset": offsets[m.name], "loaded": m.loaded, "depth": depth,
-                    "fifo_impl": fifo_storage(depth)})
+        out.append({"layer": m.name, "stream": f"{m.name}_weights", "kind": "weights", "word_bits": m.weight_word_bits,
+                    "stream_bits": m.weight_stream_bits, "count": m.weight_words, "beats": m.param_words,
+                    "offset": offsets[m.name], "loaded": m.loaded, "depth": depth, "fifo_impl": fifo_storage(depth)})
     for m in plan.param_layers:
         if m.thresholds_loaded:
-            out.append({"layer": m.name, "stream": f"{m.name}_thresholds", "word_bits": m.threshold_word_bits,
-                        "count": m.matrix_h, "offset": at[m.name], "loaded": True, "depth": DEFAULT_DEPTH,
-                        "fifo_impl": fifo_storage(DEFAULT_DEPTH)})
+            out.append({"layer": m.name, "stream": f"{m.name}_thresholds", "kind": "thresholds",
+                        "word_bits": m.threshold_word_bits, "stream_bits": m.threshold_word_bits,
+                        "count": m.matrix_h, "beats": m.matrix_h, "offset": at[m.name], "loaded": True,
+                        "depth": DEFAULT_DEPTH, "fifo_impl": fifo_storage(DEFAULT_DEPTH)})
     return out
 
 

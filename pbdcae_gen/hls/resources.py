@@ -349,18 +349,48 @@ def weight_rom_cost(m: MvauShape) -> Cost:
     return memory_cost(m.limb_bits, m.rom_depth(), m.rom_impl).scaled(m.pe * m.limbs)
 
 
-def params_reader_cost(loops: list[tuple[int, int]]) -> dict[str, Cost]:
-    """read_params (weight_storage.h read_weight_words, one loop per layer and word kind it feeds,
-    `loops` as (word bits, words)): the m_axi adapter, and per loop the word assembled from 64-bit
-    beats (a register of the beats shifted down one beat each, one LUT a bit) and its control: the
-    loop over words x beats, the `unsigned` beat index where a word takes several beats, two
-    stages, the m_axi read and the layer's stream (each loop its states of the process FSM)."""
+def params_reader_cost(weights: list[tuple[int, int]], thresholds: list[tuple[int, int]] = ()) -> dict[str, Cost]:
+    """read_params (weight_storage.h ParamReader, read_threshold_words): the m_axi adapter, then
+    one loop per layer and word kind it feeds, `weights` and `thresholds` as (word bits, words).
+    A weight loop reads its packed beats, ceil(words x bits / 64), one an iteration: at most 64
+    bits a word it forwards the beat (its 64-bit register), wider it cuts words in the gearbox
+    of `gearbox_cost` (fill level its index); a threshold loop takes a word's low bits from each
+    beat.  Each loop: two stages, the m_axi read and the layer's stream (the process FSM's states)."""
     parts = {"m_axi adapter": Cost(lut=MAXI_LUT, ff=MAXI_FF, bram18=MAXI_BRAM18)}
-    for i, (bits, words) in enumerate(loops):
-        beats = math.ceil(bits / PARAM_BEAT_BITS)
-        reg = beats * PARAM_BEAT_BITS
-        parts[f"word {i}"] = Cost(lut=reg, ff=reg) + loop_control(words * beats, (INDEX_BITS,) if beats > 1 else (), 2, 2)
+    for i, (bits, words) in enumerate(weights):
+        beats = math.ceil(bits * words / PARAM_BEAT_BITS)
+        if bits <= PARAM_BEAT_BITS:
+            parts[f"weights {i}"] = Cost(ff=PARAM_BEAT_BITS) + loop_control(beats, (), 2, 2)
+        else:
+            parts[f"weights {i}"] = gearbox_cost(PARAM_BEAT_BITS, bits) + loop_control(
+                beats, (gearbox_fill_bits(PARAM_BEAT_BITS, bits),), 2, 2)
+    for i, (bits, words) in enumerate(thresholds):
+        parts[f"thresholds {i}"] = Cost(ff=bits) + loop_control(words, (), 2, 2)
     return parts
+
+
+def gearbox_fill_bits(in_bits: int, out_bits: int) -> int:
+    """The fill level of weight_storage.h Gearbox / resize_words, counted in gcd-bit slots."""
+    return value_bits((in_bits + out_bits) // math.gcd(in_bits, out_bits))
+
+
+def gearbox_cost(in_bits: int, out_bits: int) -> Cost:
+    """An InBits + OutBits register (weight_storage.h Gearbox, resize_words): each bit kept,
+    shifted down by OutBits on a take, or ORed from the incoming word (a 2:1 choice, one LUT)
+    through a shifter over the word's landing slots, log4(slots) LUT levels (none when OutBits
+    divides InBits)."""
+    slots = resize_positions(in_bits, out_bits)
+    levels = math.ceil(math.log(slots, MUX_INPUTS_PER_LUT)) if slots > 1 else 0
+    return Cost(lut=(in_bits + out_bits) * (1 + levels), ff=in_bits + out_bits)
+
+
+def unpacker_cost(word_bits: int) -> Cost:
+    """A layer's end of a packed weight stream (weight_storage.h WordUnpacker): words of at most
+    64 bits cut from the beats by a Gearbox<64, word_bits> inside the layer's loop, its fill
+    level a counter of that loop; wider words arrive whole (nothing)."""
+    if word_bits > PARAM_BEAT_BITS:
+        return Cost()
+    return gearbox_cost(PARAM_BEAT_BITS, word_bits) + counter_cost(gearbox_fill_bits(PARAM_BEAT_BITS, word_bits))
 
 
 def lanes_cost(m: MvauShape) -> Cost:
@@ -471,11 +501,8 @@ def adapter_cost(in_bits: int, out_bits: int, trips: int) -> dict[str, Cost]:
     one LUT) through a shifter over the word's landing slots, log4(slots) LUT levels (none when
     OutBits divides InBits).  Its loop: `trips` iterations (InWords + OutWords), the fill level
     (value_bits(InSlots + OutSlots)) its index."""
-    slots = resize_positions(in_bits, out_bits)
-    levels = math.ceil(math.log(slots, MUX_INPUTS_PER_LUT)) if slots > 1 else 0
-    g = math.gcd(in_bits, out_bits)
-    return {"buffer": Cost(lut=(in_bits + out_bits) * (1 + levels), ff=in_bits + out_bits),
-            "control": loop_control(trips, (value_bits((in_bits + out_bits) // g),), PIPELINE_DEPTH["resize"])}
+    return {"buffer": gearbox_cost(in_bits, out_bits),
+            "control": loop_control(trips, (gearbox_fill_bits(in_bits, out_bits),), PIPELINE_DEPTH["resize"])}
 
 
 def fifo_cost(depth: int, bits: int, srl_max_depth: int) -> Cost:
