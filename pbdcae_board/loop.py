@@ -10,9 +10,16 @@ import numpy as np
 
 from golden import Bundle, LstmRuntime, features
 
+from .blas import small_products, step_context
 from .preprocess import Resizer
 
 STAGES = ("preprocess", "encoder", "lstm")
+
+
+def lstm_matrices(lstm: LstmRuntime) -> list[np.ndarray]:
+    """The weight matrices one LSTM step multiplies by."""
+    mats = [w for cell in lstm.cells for w in cell[:2]] + [lstm.fc_w]
+    return mats + ([lstm.proj[0]] if lstm.proj is not None else [])
 
 
 class BoardPolicy:
@@ -24,6 +31,7 @@ class BoardPolicy:
         self.joints = int(lstm.info["joints"])
         self.seconds = {s: [] for s in STAGES}
         self.last_input = None           # the LSTM's input of the last step (the visited state, for DAgger)
+        self.one_blas_thread = small_products(lstm_matrices(lstm))    # pbdcae_board/blas.py: why
 
     @classmethod
     def for_bundle(cls, bundle: Bundle, lstm: LstmRuntime, integers_fn) -> "BoardPolicy":
@@ -43,7 +51,8 @@ class BoardPolicy:
         x = np.concatenate([np.asarray(f, np.float32), np.asarray(joints, np.float32).reshape(-1),
                             np.float32([gripper])])
         self.last_input = x
-        y = self.lstm.step(x)
+        with step_context(self.one_blas_thread):
+            y = self.lstm.step(x)
         t3 = time.perf_counter()
         for s, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2)):
             self.seconds[s].append(dt)

@@ -91,6 +91,9 @@ def open_encoder(path: str | Path):
     from .vision.export import model_to_bundle
     ckpt = Path(resolve_model_path(str(p)))
     model, meta = load_checkpoint(str(ckpt))
+    if not model.binary_encoder:      # named here, where the file is known
+        raise PbdcaeError(f"{ckpt}: variant {model.cfg.variant}, a float encoder; only pb and fb models "
+                          f"(binary encoders) have a bundle, a QONNX graph or hardware")
     source = {"checkpoint": ckpt.name, **{k: v for k, v in meta.items() if isinstance(v, (str, int, float))}}
     return model_to_bundle(model, source), ckpt.name
 

@@ -133,7 +133,7 @@ def test_bad_folding_and_fp_variant(tmp_path):
     rc, _, err = run("init", "--preset", "tiny", "--variant", "fp", "-o", "fp.pt", cwd=tmp_path)
     assert rc == 0
     rc, _, err = run("export", "fp.pt", "-o", "out", cwd=tmp_path)
-    assert_clean_error(rc, err, "'fp'", "float encoder")
+    assert_clean_error(rc, err, "fp.pt: variant fp", "float encoder")
     assert not (tmp_path / "out").exists()
 
 

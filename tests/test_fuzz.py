@@ -1007,7 +1007,8 @@ def test_data_import_rosbag_with_truncated_chunks_is_refused_in_one_line(tmp_pat
 @pytest.mark.parametrize("argv,word", [
     (("init", "--preset", "tiny", "-o", "{tmp}"), "already exists"),                     # a folder
     (("init", "--preset", "tiny", "-o", "{tmp}", "--force"), "Is a directory"),
-    (("init", "--preset", "tiny", "-o", "{tmp}/dangling"), "already exists"),
+    (("init", "--preset", "tiny", "-o", "{tmp}/dangling"), "a symbolic link (to"),
+    (("init", "--preset", "tiny", "-o", "{tmp}/dangling", "--force"), "a symbolic link (to"),
     (("init", "--preset", "tiny", "-o", "{tmp}/file.pt/m.pt"), "file.pt is a file, not a folder"),
     (("init", "--preset", "nonesuch", "-o", "{tmp}/m.pt"), "--preset"),
     (("init", "--preset", "tiny", "--variant", "xx", "-o", "{tmp}/m.pt"), "--variant"),
@@ -1281,3 +1282,192 @@ def test_eval_readback_on_a_full_tmpfs_names_its_output_and_leaves_nothing(world
     rc, err = check_contract(["eval", "readback", world / "run", "--data", scenes, "-o", out], capsys, world, out)
     assert rc == 2 and str(out) in err and "No space left on device" in err, err
     assert os.listdir(disk) == ["filler"], os.listdir(disk)
+
+
+# ------------------------------------------------------------------ outputs that are symbolic links
+LINKED_WRITERS = {**WRITERS,
+                  "train-ensemble": (("train", "ensemble", "{root}/lstm", "{root}/lstm2", "-o", "{out}"), "ens"),
+                  "rollout-record": (("rollout", "--policy", "{root}/lstm", "--episodes", "1", "--steps", "3",
+                                      "--record", "{out}", "--quiet"), "r.h5")}
+
+
+def _takes_force(argv) -> bool:
+    from pbdcae_gen.cli import parser
+    from pbdcae_gen.cli.honoured import subparser_of
+    words = tuple(argv[:2]) if argv[0] in ("data", "train", "eval", "bench", "recipe") else tuple(argv[:1])
+    if argv[0] == "data" and argv[1] in ("import", "export"):
+        words = tuple(argv[:2])
+    return any(a.dest == "force" for a in subparser_of(parser(), words)._actions)
+
+
+@pytest.mark.parametrize("writer", sorted(LINKED_WRITERS))
+def test_an_output_that_is_a_symbolic_link_is_refused_and_its_target_untouched(world, board_project, tmp_path,
+                                                                                 capsys, writer):
+    """-o LINK (with --force where the writer takes it): refused in one line naming the link; the
+    link and what it points to are as they were, and no temporary is left beside it."""
+    if not (world / "lstm2").exists():
+        shutil.copytree(world / "lstm", world / "lstm2")
+    template, name = LINKED_WRITERS[writer]
+    target = tmp_path / ("target" + os.path.splitext(name)[1])
+    if "." in name:
+        target.write_bytes(b"the target's own bytes")
+    else:
+        target.mkdir()
+        (target / "keep.txt").write_text("the target's own file")
+    link = tmp_path / name
+    os.symlink(target, link)
+    frames = None
+    if any("{frames}" in a for a in template):
+        (tmp_path / "in").mkdir()
+        frames = _frames_folder(tmp_path / "in")
+    argv = [a.format(root=world, out=link, frames=frames) for a in template]
+    if _takes_force(argv):
+        argv.append("--force")
+    before = snapshot(tmp_path)
+    rc, err = check_contract(argv, capsys, world, link)
+    assert rc == 2 and "a symbolic link (to" in err and str(link) in err, (writer, err)
+    assert os.readlink(link) == str(target) and snapshot(tmp_path) == before
+    assert not [n for n in os.listdir(tmp_path) if ".tmp-" in n]
+
+
+def test_publishing_over_a_link_replaces_the_link_not_its_target(tmp_path):
+    """The library's folder publisher (export, deploy, packs, LeRobot) with replace: the link goes,
+    the folder it pointed to stays whole; no temporary is left."""
+    from pbdcae_gen.common.atomic import staged_dir
+    target = tmp_path / "target"
+    target.mkdir()
+    (target / "keep.txt").write_text("mine")
+    os.symlink(target, tmp_path / "L")
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
+    for out in ("L", "dangling"):
+        with staged_dir(str(tmp_path / out), replace=True) as tmp:
+            (tmp_path / tmp / "new.txt").write_text("new")
+        assert not os.path.islink(tmp_path / out) and os.listdir(tmp_path / out) == ["new.txt"]
+    assert os.listdir(target) == ["keep.txt"]
+    assert sorted(os.listdir(tmp_path)) == ["L", "dangling", "target"]
+
+
+# ------------------------------------------------------------------ options a mode would ignore
+def _commands_with_modes():
+    from pbdcae_gen.cli.honoured import TABLE
+    return sorted(TABLE)
+
+
+MODE_ARGV = {   # command -> the smallest argv of one mode (inputs need not exist: options are checked first)
+    ("export",): lambda m: ["export", "M", "-o", "OUT", "--format", m],
+    ("run",): lambda m: ["run", "--policy", "P", "--data", "D", "--backend", m],
+    ("rollout",): lambda m: ["rollout", "--policy", "P", "--backend", m],
+    ("data", "import"): lambda m: ["data", "import", m, "SRC", "-o", "OUT"],
+    ("train", "ensemble"): lambda m: ["train", "ensemble", "A", "B", "C", "-o", "OUT"]
+    + (["--select", "2"] if m == "select" else []),
+}
+
+
+def _given(action) -> list[str]:
+    """The option with a value other than its default, one the parser accepts."""
+    import argparse
+    flag = max(action.option_strings, key=len)
+    if isinstance(action, argparse._StoreTrueAction):
+        return [flag]
+    if action.choices:
+        return [flag, str(next(c for c in action.choices if c != action.default))]
+    for value in ("2", "0.5", "conv1=1x1", "x"):
+        try:
+            parsed = action.type(value) if action.type else value
+        except Exception:
+            continue
+        if parsed != action.default:
+            return [flag, value]
+    raise AssertionError(f"no value for {flag}")
+
+
+def _unhonoured_cases():
+    from pbdcae_gen.cli import parser
+    from pbdcae_gen.cli.honoured import TABLE, subparser_of
+    ap = parser()
+    for path in _commands_with_modes():
+        modes = TABLE[path]
+        actions = {a.dest: a for a in subparser_of(ap, path)._actions}
+        for mode in modes.modes:
+            for dest, honouring in sorted(modes.only.items()):
+                if mode not in honouring:
+                    yield pytest.param(path, mode, dest, id=f"{' '.join(path)}:{mode}:{dest}")
+
+
+def test_the_mode_table_names_every_option_of_its_commands():
+    """Generated from the parser: every option of a command with modes is honoured by every mode
+    or listed with the modes that honour it, and the table's modes are the parser's choices."""
+    import argparse
+    from pbdcae_gen.cli import parser
+    from pbdcae_gen.cli.honoured import TABLE, subparser_of
+    ap = parser()
+    for path, modes in TABLE.items():
+        dests = {a.dest for a in subparser_of(ap, path)._actions if a.dest != "help"}
+        assert dests == set(modes.everywhere) | set(modes.only), (path, dests ^ (set(modes.everywhere) | set(modes.only)))
+        assert not set(modes.everywhere) & set(modes.only), path
+        selector = {"export": "format", "run": "backend", "rollout": "backend", "data": "kind"}.get(path[0])
+        if selector:
+            choices = next(a.choices for a in subparser_of(ap, path)._actions if a.dest == selector)
+            assert sorted(modes.modes) == sorted(choices), path
+    # every other command whose behaviour one option picks has nothing to refuse: listed with why
+    exempt = {("train", "dagger"): "every option serves every backend",
+              ("data", "export"): "one kind", ("bench", "cpu"): "--isa is the point of the command"}
+    todo = [((), ap)]
+    while todo:
+        path, p = todo.pop()
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                todo += [(path + (k,), sp) for k, sp in a.choices.items()]
+            elif a.dest in ("format", "backend", "kind") and a.choices and path not in TABLE:
+                assert path in exempt, (path, a.dest, "add it to cli/honoured.py's TABLE")
+
+
+@pytest.mark.parametrize("path,mode,dest", list(_unhonoured_cases()))
+def test_an_option_the_mode_does_not_honour_is_refused(tmp_path, capsys, path, mode, dest):
+    from pbdcae_gen.cli import parser
+    from pbdcae_gen.cli.honoured import subparser_of
+    action = next(a for a in subparser_of(parser(), path)._actions if a.dest == dest)
+    argv = MODE_ARGV[path](mode) + _given(action)
+    rc, err = check_contract(argv, capsys, tmp_path, tmp_path / "OUT")
+    flag = max(action.option_strings, key=len)
+    assert rc == 2 and f"{flag}" in err and "used only with" in err, (argv, err)
+
+
+# ------------------------------------------------------------------ silent acceptances found by hand
+def test_contradicting_and_duplicate_inputs_are_refused(world, tmp_path, capsys):
+    rc, err = check_contract(["export", world / "m.pbb", "-o", tmp_path / "h", "--board", "zcu102",
+                              "--weights", "runtime", "--storage", "conv1=rom"], capsys, world, tmp_path / "h")
+    assert rc == 2 and "--storage conv1=rom" in err and "--weights runtime" in err, err
+    rc, err = check_contract(["train", "ensemble", world / "lstm", world / "lstm", "-o", tmp_path / "e"],
+                             capsys, world, tmp_path / "e")
+    assert rc == 2 and "named twice" in err, err
+    rc, err = check_contract(["export", world / "demos.h5", "--format", "qonnx", "-o", tmp_path / "q.onnx"],
+                             capsys, world, tmp_path / "q.onnx")
+    assert rc == 2 and "HDF5" in err and "pickle" not in err, err
+    fp = tmp_path / "fp.pt"
+    assert main(["init", "--preset", "tiny", "--variant", "fp", "-o", str(fp)]) == 0
+    rc, err = check_contract(["export", fp, "--format", "qonnx", "-o", tmp_path / "q.onnx"], capsys, tmp_path,
+                             tmp_path / "q.onnx")
+    assert rc == 2 and str(fp) in err and "--variant" not in err and "float encoder" in err, err
+
+
+@pytest.mark.parametrize("crf", [-1, 64, "30", 30.0, True])
+def test_export_lerobot_names_a_bad_crf_as_the_argument(world, tmp_path, crf):
+    from pbdcae_gen.common.errors import PbdcaeError
+    from pbdcae_gen.data.lerobot import export_lerobot
+    with pytest.raises(PbdcaeError, match=r"^crf "):
+        export_lerobot(str(world / "demos.h5"), str(tmp_path / "o"), crf=crf)
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("field,value", [("total_episodes", 10 ** 12), ("total_frames", 10 ** 12),
+                                         ("total_episodes", "3"), ("total_frames", -1)])
+def test_lerobot_metadata_counts_are_checked_against_what_is_there(world, tmp_path, capsys, field, value):
+    ds = tmp_path / "ds"
+    assert main(["data", "export", "lerobot", str(world / "demos.h5"), "-o", str(ds)]) == 0
+    info = json.loads((ds / "meta" / "info.json").read_text())
+    info[field] = value
+    (ds / "meta" / "info.json").write_text(json.dumps(info))
+    rc, err = check_contract(["data", "import", "lerobot", ds, "-o", tmp_path / "back.h5", "--size", "23x21"],
+                             capsys, ds, tmp_path / "back.h5")
+    assert rc == 2 and "info.json" in err and field in err, err

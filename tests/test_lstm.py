@@ -393,6 +393,7 @@ def test_train_ensemble_end_to_end_and_its_refusals(tiny_runs, capsys):
         train_lstm(_lstm_settings(root, data, "pb", f"ens-m{seed}", epochs=2, seed=seed))
     train_lstm(_lstm_settings(root, data, "fp", "ens-fp", epochs=1))
     train_lstm(_lstm_settings(root, data, "pb", "ens-first", epochs=1, feature_norm="first"))
+    shutil.copytree(root / "ens-m1", root / "ens-copy")          # the same LSTM under another name
     out = root / "ens"
     argv = ["train", "ensemble", str(root / "ens-m1"), str(root / "ens-m2"), "-o", str(out)]
     assert main(argv) == 0
@@ -406,11 +407,19 @@ def test_train_ensemble_end_to_end_and_its_refusals(tiny_runs, capsys):
                        "another encoder"),
                       (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-first"), "-o", str(root / "e3")],
                        "normalization differs"),
-                      (argv, "already exists")):
+                      (argv, "already exists"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-m1"), "-o", str(root / "e4")],
+                       "is named twice"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-copy"), "-o", str(root / "e5")],
+                       "holds the same weights as"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-m2"), "-o", str(root / "e6"),
+                        "--select", "5"], "--select 5: choosing among 2 runs keeps them all"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-m2"), "-o", str(root / "e7"),
+                        "--steps", "9"], "--steps 9: used only with --select K")):
         assert main(bad) == 2, bad
         err = capsys.readouterr().err
         assert word in err and len(err.strip().splitlines()) == 1, err
-    assert not any((root / e).exists() for e in ("e1", "e2", "e3"))
+    assert not any((root / e).exists() for e in ("e1", "e2", "e3", "e4", "e5", "e6", "e7"))
     assert main(argv + ["--force"]) == 0
 
 
@@ -444,7 +453,15 @@ def test_train_ensemble_select_keeps_the_members_that_fold_most_on_validation_sc
     capsys.readouterr()
     for bad, word in ((argv[:-9] + ["--select", "3", "--force"], "select 3: expected 2 to 2"),
                       ([*argv[:2], runs[0], runs[0], runs[1], "-o", str(root / "e4"), "--select", "2"], "named twice"),
-                      (argv, "already exists")):
+                      (argv, "already exists"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-m1"), "-o", str(root / "e4")],
+                       "is named twice"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-copy"), "-o", str(root / "e5")],
+                       "holds the same weights as"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-m2"), "-o", str(root / "e6"),
+                        "--select", "5"], "--select 5: choosing among 2 runs keeps them all"),
+                      (["train", "ensemble", str(root / "ens-m1"), str(root / "ens-m2"), "-o", str(root / "e7"),
+                        "--steps", "9"], "--steps 9: used only with --select K")):
         assert main(bad) == 2, bad
         err = capsys.readouterr().err
         assert word in err and len(err.strip().splitlines()) == 1, err

@@ -19,6 +19,7 @@ from golden.lstm import LstmFileError
 
 from ..common.errors import NothingToDo, PbdcaeError
 from . import demos, hardware, motion, policy, recipe, vision
+from .honoured import refuse_unused
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -91,6 +92,7 @@ def run_step(argv: list[str]) -> int:
     except SystemExit as exc:                   # the recipe's own argv is wrong: a bug, not the user's
         raise RuntimeError(f"pbdcae-gen {' '.join(argv)}: usage error {exc.code}") from None
     try:
+        refuse_unused(args, ap)
         args.func(args)
     except NothingToDo as exc:                  # a finished step resumed: done
         print(f"pbdcae-gen: {_as_flags(_one_line(exc), ap)}")
@@ -105,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
     try:
+        refuse_unused(args, ap)                 # an option the chosen mode would ignore (cli/honoured.py)
         args.func(args)
     except NothingToDo as exc:                  # a finished run resumed: not an error
         print(f"pbdcae-gen: {_as_flags(_one_line(exc), ap)}")

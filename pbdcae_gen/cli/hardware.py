@@ -29,6 +29,10 @@ def _plan(bundle, args):
     """(plan, hls.dataflow.Throughput, hls.planner.Planned) of the plan flags: hls.planner.plan_encoder
     (a project as the model keeps its plan when no plan flag is given)."""
     project = args.model if identify(args.model) in (HLS_PROJECT, POLICY_FOLDER) else None
+    roms = [spec for spec in args.storage if spec.partition("=")[2].strip().lower() == "rom"]
+    if args.weights == "runtime" and roms:     # the planner would keep the ROM and call it loaded
+        raise PbdcaeError(f"--storage {roms[0]}: a ROM's weights are fixed in the bitstream, but --weights runtime "
+                          f"loads every layer's at start (expected ram, uram or ddr there, or --weights constant)")
     planned = planner.plan_encoder(bundle, board=args.board, clock_mhz=args.clock_mhz, target_fps=args.target_fps,
                                    budget=args.budget, fold=args.fold, storage=args.storage, weights=args.weights,
                                    fifo_depth=args.fifo_depth, project=project)

@@ -222,22 +222,30 @@ def publish_dir(tmp: str, out: str, replace: bool) -> None:
     old folder and the new swap places atomically and the old one is then deleted, so out holds
     the old or the new folder at every instant.  Falls back to rename where renameat2 is missing."""
     usual_dir_mode(tmp)
-    if not os.path.exists(out):
+    if not os.path.lexists(out):         # lexists: a dangling link is there, not "created meanwhile"
         if _renameat2(tmp, out, _RENAME_NOREPLACE):
             return
-        if os.path.exists(out):                     # the fallback's check-then-rename window
+        if os.path.lexists(out):                    # the fallback's check-then-rename window
             raise FileExistsError(17, "already exists", out)
         os.rename(tmp, out)
         return
     if not replace:
         raise FileExistsError(17, "already exists", out)
-    if _renameat2(tmp, out, _RENAME_EXCHANGE):      # tmp now holds the old folder
-        shutil.rmtree(tmp, ignore_errors=True)
+    if _renameat2(tmp, out, _RENAME_EXCHANGE):      # tmp now holds the old folder (or the old link)
+        _remove(tmp)
         return
     old = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.old-", dir=os.path.dirname(os.path.abspath(out)))
     os.replace(out, os.path.join(old, "x"))
     os.replace(tmp, out)
     shutil.rmtree(old, ignore_errors=True)
+
+
+def _remove(path: str) -> None:
+    """A replaced output: a folder is deleted, a link (or file) unlinked, never what it points to."""
+    if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path, ignore_errors=True)
+    elif os.path.lexists(path):
+        os.unlink(path)
 
 
 @contextmanager

@@ -44,10 +44,29 @@ def resolve_run_file(path: str, name: str, what: str) -> str:
     return path
 
 
+KNOWN_MAGICS = ((b"\x89HDF\r\n\x1a\n", "an HDF5 file (a demonstration file?)"),
+                (b"{", "a JSON file"), (b"\x1aE\xdf\xa3", "a video"),
+                (b"PAR1", "a parquet table"))
+
+
+def _sniff(path: str, fmt: str) -> None:
+    """A file whose first bytes say what else it is is named as that: torch.load would call any
+    non-checkpoint a pickle that could execute code."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError:
+        return                                   # torch.load names the error below
+    for magic, what in KNOWN_MAGICS:
+        if head.startswith(magic):
+            raise PbdcaeError(f"{path}: {what}, not a checkpoint (expected a {fmt} file written by pbdcae-gen)")
+
+
 def read_payload(path: str, fmt: str) -> dict:
     """The checkpoint's dict, loaded as data only; its 'format' must be `fmt`."""
     if not os.path.isfile(path):
         raise PbdcaeError(f"{path}: no such file")
+    _sniff(path, fmt)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # torch's pickle-protocol notes are not for the user

@@ -4,6 +4,7 @@ headers, parallel compile jobs, the build cache and loading a built pybind11 mod
 build through it; hw_dir() finds the C++ sources they compile.  No torch import."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -82,6 +83,32 @@ def digest(parts: list[bytes]) -> str:
     h = hashlib.sha256()
     for p in parts:
         h.update(hashlib.sha256(p).digest())
+    return h.hexdigest()
+
+
+SOURCE_SUFFIXES = (".py", ".h", ".hpp", ".cpp", ".j2", ".tcl")
+
+
+@functools.lru_cache(maxsize=None)
+def source_digest(*roots: Path) -> str:
+    """sha256 over the names and bytes of the source files under `roots` (folders or files): a cache entry made by
+    other generator code or templates is another entry (once per process: sources do not change
+    under a running command)."""
+    parts = []
+    for root in map(Path, roots):
+        files = [root] if root.is_file() else sorted(root.rglob("*"))
+        for f in files:
+            if f.is_file() and f.suffix in SOURCE_SUFFIXES and "__pycache__" not in f.parts:
+                parts += [f.name.encode() if f == root else str(f.relative_to(root)).encode(), f.read_bytes()]
+    return digest(parts)
+
+
+def file_digest(path: str, chunk: int = 1 << 20) -> str:
+    """sha256 of a file's bytes, read in pieces (demonstration files run to gigabytes)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(chunk), b""):
+            h.update(block)
     return h.hexdigest()
 
 

@@ -1,7 +1,11 @@
-"""An output never destroys an input: refused when it is, contains or lies inside one."""
+"""An output never destroys an input: refused when it is, contains or lies inside one.  An
+output that is itself a symbolic link is refused too: writing through it would change the
+folder or file it points to (which may be anything), and replacing it would surprise whoever
+made it; the user names the target, or removes the link."""
 from __future__ import annotations
 
 import errno
+import os
 from pathlib import Path
 
 from .errors import PbdcaeError
@@ -27,6 +31,9 @@ def check_output(output, inputs, option: str = "-o") -> None:
     if output is None:
         return
     out = resolved(output, f"{option} {output}")
+    if os.path.islink(output):
+        raise PbdcaeError(f"{option} {output}: a symbolic link (to {os.readlink(output)}); expected a path of its "
+                          f"own (writing would go through the link or replace it: give the target, or remove the link)")
     for inp in inputs:
         if inp is None:
             continue

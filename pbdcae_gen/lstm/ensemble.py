@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from ..common.errors import PbdcaeError
-from .checkpoint import load_lstm, save_lstm
+from .checkpoint import load_lstm, resolve_lstm_path, save_lstm
 from .model import MotionLSTM, Normalizer
 
 MAX_MEMBERS = 16
@@ -70,12 +70,35 @@ def _same_normalizer(a: Normalizer, b: Normalizer) -> bool:
     return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("mean", "std", "out_mean", "out_std", "residual"))
 
 
+def distinct_members(runs: list[str]) -> None:
+    """A run named twice (or through a link) would weigh double in the mean, silently."""
+    seen: dict[str, str] = {}
+    for r in runs:
+        key = os.path.realpath(resolve_lstm_path(r))
+        if key in seen:
+            again = "named twice" if r == seen[key] else f"{seen[key]} again"
+            raise PbdcaeError(f"members: {r} is {again} (expected each LSTM run once)")
+        seen[key] = r
+
+
+def _distinct_weights(runs: list[str], models: list) -> None:
+    """A copied run is the same LSTM: the ensemble's mean would weigh it double."""
+    states = [{k: v for k, v in m.state_dict().items()} for m in models]
+    for i in range(1, len(runs)):
+        for j in range(i):
+            if states[i].keys() == states[j].keys() and all(torch.equal(states[i][k], states[j][k]) for k in states[i]):
+                raise PbdcaeError(f"members: {runs[i]} holds the same weights as {runs[j]} (a copy; expected "
+                                  f"LSTMs trained apart, e.g. with other seeds)")
+
+
 def merge_runs(runs: list[str], output: str, force: bool = False) -> dict:
     """Loads the member runs, checks that they can be merged exactly, writes OUTPUT/lstm.pt (a
     `train lstm` checkpoint without train_state: it is a policy, not a run to resume)."""
     if not 2 <= len(runs) <= MAX_MEMBERS:
         raise PbdcaeError(f"members {len(runs)}: expected 2 to {MAX_MEMBERS} LSTM runs")
+    distinct_members(runs)
     loaded = [load_lstm(r) for r in runs]
+    _distinct_weights(runs, [m for m, _, _ in loaded])
     model0, norm0, pay0 = loaded[0]
     for r, (model, norm, pay) in zip(runs[1:], loaded[1:]):
         if pay["encoder"].get("hash") != pay0["encoder"].get("hash"):

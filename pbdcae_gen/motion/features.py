@@ -16,14 +16,17 @@ from __future__ import annotations
 
 import hashlib
 import os
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+import golden
 from golden import features, run_encoder
 
 from ..common.atomic import atomic_path
 from ..common.errors import PbdcaeError
+from ..common.native import cache_dir, file_digest, source_digest
 from ..data.demofile import DemoFile
 from ..runtime.encoders import integer_encoder
 from ..vision.checkpoint import model_hash
@@ -100,6 +103,15 @@ def held_to_length(feats: dict[str, np.ndarray], demos: DemoFile, hold: int) -> 
     return {n: np.concatenate([f, np.repeat(f[-1:], demos.episode(n).length - len(f), 0)]) for n, f in feats.items()}
 
 
+def feature_cache_key(encoder_key: str, data: str, first: int = 0) -> str:
+    """The features cache's key: the encoder's digest, the data file's content (not its name or
+    time: a file rewritten in the same second, or copied, is keyed by what it holds) and the
+    code that turns frames into features (golden/, this module)."""
+    code = source_digest(Path(golden.__file__).parent, Path(__file__))
+    return hashlib.sha256((f"{encoder_key}:{file_digest(data)}:{code}"
+                           + (f":first{first}" if first else "")).encode()).hexdigest()[:20]
+
+
 def _extract(encoder, bundle, data: str, hw: tuple, encoder_key: str, batch: int, check_frames: int,
              progress: bool, cache: bool, first: int) -> dict[str, np.ndarray]:
     """The one extraction loop, its cache and its golden check.  encoder(): for a binary encoder
@@ -107,10 +119,7 @@ def _extract(encoder, bundle, data: str, hw: tuple, encoder_key: str, batch: int
     frames -> features; called only when the cache has no entry."""
     if first < 0:
         raise PbdcaeError(f"first {first}: expected a frame count >= 0 (0: every frame)")
-    st = os.stat(data)
-    key = hashlib.sha256((f"{encoder_key}:{os.path.realpath(data)}:{st.st_size}:{st.st_mtime_ns}"
-                          + (f":first{first}" if first else "")).encode()).hexdigest()[:20]
-    from ..common.native import cache_dir
+    key = feature_cache_key(encoder_key, data, first)
     cache_path = os.path.join(cache_dir(), "features", f"{key}.npz")
     if cache and os.path.isfile(cache_path):
         try:

@@ -15,7 +15,7 @@ import os
 
 from ..common.atomic import write_json_atomic
 from ..common.errors import PbdcaeError
-from ..lstm.ensemble import merge_runs
+from ..lstm.ensemble import distinct_members, merge_runs
 from ..runtime.policy import Policy
 from ..runtime.rollout import rollout
 
@@ -26,10 +26,12 @@ def select_and_merge(runs: list[str], output: str, keep: int, episodes: int = 50
                      steps: int = 480, backend: str = "cpu", force: bool = False, echo=None) -> dict:
     """Rolls each run out on `episodes` scenes of rollout seed `seed`, merges the `keep` that
     succeed most often (ties: the earlier run), writes OUTPUT/lstm.pt and OUTPUT/selection.json."""
+    if len(runs) < 3:
+        raise PbdcaeError(f"select {keep}: choosing among {len(runs)} runs keeps them all (expected 3 or more "
+                          f"runs to choose 2 or more of, or no `select`)")
     if not 2 <= keep < len(runs):
         raise PbdcaeError(f"select {keep}: expected 2 to {len(runs) - 1} (fewer than the {len(runs)} runs given)")
-    if len(set(os.path.abspath(r) for r in runs)) != len(runs):
-        raise PbdcaeError("members: a run is named twice")
+    distinct_members(runs)
     for path in (os.path.join(output, "lstm.pt"), os.path.join(output, SELECTION)):
         if os.path.exists(path) and not force:
             raise PbdcaeError(f"{path}: already exists (replacing it needs `force`)")

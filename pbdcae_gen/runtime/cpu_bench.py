@@ -36,7 +36,10 @@ def bench_cpu(bundle, source: str, model_path: str, frames: int = 50, threads: i
     for f in batch:                                 # a timing of wrong results is worth nothing
         if not np.array_equal(enc.integers(f), run_encoder(bundle, f)[final]):
             raise PbdcaeError(f"{source}: the CPU encoder differs from the golden model; not timing it")
-    lines = [f"CPU encoder on {source} ({h}x{w}, {len(bundle.layers)} layers), {threads} thread(s), "
+    used = (f"{enc.threads} thread(s)" if threads == 1 else
+            f"{enc.threads} of the {threads} thread(s) asked (calibrated, median ms per frame: "
+            + ", ".join(f"{n} thr {1e3 * t:.3f}" for n, t in sorted(enc.thread_timings.items())) + ")")
+    lines = [f"CPU encoder on {source} ({h}x{w}, {len(bundle.layers)} layers), {used}, "
              f"path {enc.path}, {frames} frames, batch 1 (measured):"]
     cpu_ms = _ms(enc.integers, batch, frames)
     per_layer = np.mean([enc.layer_seconds(f) for f in batch], axis=0) * 1e3

@@ -14,6 +14,8 @@ loaded only by the torch backend: a bundle or project runs on the others without
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from golden import features
@@ -21,7 +23,8 @@ from pbdcae_board import encoders as board
 from pbdcae_board.encoders import Encoder, EncoderError
 
 from ..common.errors import PbdcaeError
-from ..common.native import cache_dir
+from ..common.native import cache_dir, digest, hw_dir, source_digest
+from ..hls import project as hls_project
 from ..hls.csim import CSim
 from ..hls.plan import make_plan
 from ..hls.project import write_project
@@ -41,9 +44,17 @@ class _TorchIntegers(Encoder):
         return self._integers(self.model, frames)
 
 
+def generator_digest() -> str:
+    """What a generated project depends on besides its bundle: the generator (the hls package)
+    and the C++ it renders and compiles (hw/hls_templates, hw/tb)."""
+    return source_digest(Path(hls_project.__file__).parent, hw_dir() / "hls_templates", hw_dir() / "tb")
+
+
 def cached_project(bundle) -> str:
-    """An HLS project for this encoder in the C-sim cache (generated once per bundle)."""
-    key = bundle.digest()[:16]
+    """An HLS project for this encoder in the C-sim cache, keyed by the bundle's and the
+    generator's digests: a changed template or generator makes a new project, never C-simulates
+    the old one."""
+    key = digest([bundle.digest().encode(), generator_digest().encode()])[:16]
     out = cache_dir() / "policy-projects" / key
     if not (out / "project.json").is_file():
         write_project(make_plan(bundle), str(out), "policy csim backend", force=True)

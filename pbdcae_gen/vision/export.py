@@ -32,7 +32,8 @@ def _signs(t) -> np.ndarray:
 def model_to_bundle(model: PBDCAE, source: dict | None = None) -> Bundle:
     cfg = model.cfg
     if not model.binary_encoder:
-        raise PbdcaeError(f"variant {cfg.variant!r} has a float encoder; only 'pb' and 'fb' export to hardware")
+        raise PbdcaeError(f"a {cfg.variant} model: its encoder is float; only pb and fb models (binary encoders) "
+                          f"export to hardware, QONNX or a bundle")
     layers: list[Layer] = []
     for i, ((h, w, cin, cout), conv) in enumerate(zip(cfg.conv_shapes(), model.convs), 1):
         wk = _signs(conv.weight).transpose(0, 2, 3, 1).reshape(cout, 9 * cin)   # (ky, kx, cin) fan-in order
