@@ -1471,3 +1471,20 @@ def test_lerobot_metadata_counts_are_checked_against_what_is_there(world, tmp_pa
     rc, err = check_contract(["data", "import", "lerobot", ds, "-o", tmp_path / "back.h5", "--size", "23x21"],
                              capsys, ds, tmp_path / "back.h5")
     assert rc == 2 and "info.json" in err and field in err, err
+
+
+@pytest.mark.parametrize("writer", ["eval-dcae", "eval-lstm", "rollout", "train-ensemble", "export-policy",
+                                    "data-export-lerobot", "export"])
+def test_a_file_where_an_output_folder_goes_is_named_as_such(world, board_project, tmp_path, capsys, writer):
+    """-o FILE --force for a writer of a folder: one line saying the path is a file, the file kept."""
+    if not (world / "lstm2").exists():
+        shutil.copytree(world / "lstm", world / "lstm2")
+    template, _ = LINKED_WRITERS[writer]
+    out = tmp_path / "existing.txt"
+    out.write_text("mine")
+    argv = [a.format(root=world, out=out) for a in template]
+    if _takes_force(argv):
+        argv.append("--force")
+    rc, err = check_contract(argv, capsys, world, out)
+    assert rc == 2 and ("is not a folder" in err or "is a file" in err) and "File exists" not in err, (writer, err)
+    assert out.read_text() == "mine"

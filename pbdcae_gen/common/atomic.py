@@ -292,6 +292,9 @@ def output_folder(path: str | None, what: str):
     if path is None:
         yield
         return
+    if os.path.lexists(path) and not os.path.isdir(path):      # said before any work, not as "File exists"
+        raise PbdcaeError(f"{path}: exists and is not a folder (expected a folder for the {what}; "
+                          f"`force` replaces files inside a folder, never a file by a folder)")
     existed = os.path.isdir(path)
     before = set(os.listdir(path)) if existed else set()
     try:
