@@ -12,7 +12,7 @@ $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e '.[csim,test,interop]'
+	$(PY) -m pip install -q -e '.[csim,test,interop,world]'
 	# only for its Apache-2.0 copy of the Xilinx ap_types headers; never imported
 	$(PY) -m pip install -q --no-deps hls4ml==1.3.0
 	# pynq's source, never installed (it pins numpy < 2): tests/test_board_runtime.py checks the

@@ -67,7 +67,8 @@ SCALES = {
                  rounds=2, dagger_episodes=50, dagger_epochs=10, roll_episodes=50, steps=480, threads=1,
                  recovery_rate=0.3, aux_weight=0.1, vis_epochs=2, vis_frames=12000, scenes=2000,
                  first=12000, first_val=50, cplan_epochs=3, cplan_batch=16, cplan_lrs=(5e-4, 3e-4), plan_epochs=20,
-                 members=6, select=4),
+                 members=6, select=4, mj_episodes=150, mj_dcae_epochs=2, mj_dcae_frames=8000,
+                 mj_lstm_epochs=40, mj_lstm_batch=8, workers=2),
     "ci": dict(preset="tiny", episodes=6, length=40, many=9, many_val=3,
                dcae_epochs=1, dcae_frames=64, tune_epochs=1, tune_frames=64, dcae_batch=16,
                paper_dcae_epochs=1, paper_dcae_frames=64,
@@ -75,7 +76,8 @@ SCALES = {
                rounds=1, dagger_episodes=2, dagger_epochs=1, roll_episodes=2, steps=30, threads=1,
                recovery_rate=0.5, aux_weight=0.1, vis_epochs=1, vis_frames=64, scenes=15,
                first=8, first_val=4, cplan_epochs=1, cplan_batch=4, cplan_lrs=(5e-4, 3e-4), plan_epochs=1, members=3,
-               select=2),
+               select=2, mj_episodes=3, mj_dcae_epochs=1, mj_dcae_frames=64, mj_lstm_epochs=2, mj_lstm_batch=2,
+               workers=2),
 }
 
 _DCAE = ("train dcae --variant {v} --preset {preset} --batch-size {dcae_batch} --lr-schedule cosine --lr-min 1e-5 "
@@ -234,10 +236,54 @@ def _backend(variant: str) -> str:
     return "torch" if variant == "fp" else "cpu"     # float encoders have no bit-exact CPU path
 
 
-RECIPES = {"paper": _paper, "beyond-paper": _beyond, "vision": _vision}
+_MJ_ROLL = _ROLL + " --world mujoco --seed 7"
+# the controls of the MuJoCo closed loop, each the PB policy shown something else (runtime/views.py),
+# and its camera's imperfections; mean_replay looks at nothing
+_MJ_VIEWS = {"constant_frame": "--view grey", "first_frame_only": "--view first", "noise8": "--frame-noise 8",
+             "bright0.8": "--brightness 0.8", "bright1.2": "--brightness 1.2"}
+
+
+def _mujoco(variants, scale: dict) -> list[Step]:
+    """The paper's recipe in the MuJoCo world: recordings with recoveries (the hand starts at
+    home), the encoder's reconstruction with a light motion head beside it, the LSTM reading every
+    frame's features (no plan held from frame 0), the oracle on the cloth's hidden state, then the
+    closed loop on 50 new scenes for each policy and control, and the open-loop test."""
+    steps = [Step("data-mj", "data synth --world mujoco -o {d}/mj.h5 --episodes {mj_episodes} --val-every 3 "
+                             "--length {length} --seed 1 --recovery-rate {recovery_rate} --preset {preset} "
+                             "--workers {workers} --quiet", "mj.h5")]
+    for v in variants:
+        steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/mj.h5 -o {d}/runs/" + v
+                          + " --epochs {mj_dcae_epochs} --frames-per-epoch {mj_dcae_frames} --aux-weight {aux_weight}",
+                          f"runs/{v}/model.pt", resumable=True))
+        steps.append(Step(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{v} --data {{d}}/mj.h5 -o {{d}}/runs/{v}-lstm"
+                          " --epochs {mj_lstm_epochs} --batch-size {mj_lstm_batch}", f"runs/{v}-lstm/lstm.pt",
+                          resumable=True))
+        steps.append(Step(f"rollout-{v}", _MJ_ROLL + f" --policy {{d}}/runs/{v}-lstm --backend {_backend(v)} "
+                          f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json"))
+    steps.append(Step("lstm-oracle", _LSTM + " --encoder oracle --data {d}/mj.h5 -o {d}/runs/oracle-lstm"
+                      " --epochs {mj_lstm_epochs} --batch-size {mj_lstm_batch}", "runs/oracle-lstm/lstm.pt",
+                      resumable=True))
+    steps.append(Step("rollout-oracle", _MJ_ROLL + " --policy {d}/runs/oracle-lstm --backend oracle "
+                      "-o {d}/rollouts/oracle", "rollouts/oracle/rollouts.json"))
+    steps.append(Step("rollout-mean_replay", "rollout --episodes {roll_episodes} --steps {steps} --quiet --world mujoco "
+                      "--seed 7 --policy {d}/mj.h5 --backend mean-replay "
+                      "-o {d}/rollouts/mean_replay", "rollouts/mean_replay/rollouts.json"))
+    if "pb" in variants:
+        steps += [Step(f"rollout-{name}", _MJ_ROLL + f" --policy {{d}}/runs/pb-lstm --backend cpu {flags} "
+                       f"-o {{d}}/rollouts/{name}", f"rollouts/{name}/rollouts.json") for name, flags in _MJ_VIEWS.items()]
+    steps.append(Step("eval-lstm", "eval lstm " + " ".join(f"{{d}}/runs/{v}-lstm" for v in variants)
+                      + " --data {d}/mj.h5 -o {d}/eval-lstm --quiet", "eval-lstm/lstm.json"))
+    if "pb" in variants:
+        steps.append(Step("policy", "export {d}/runs/pb-lstm --format policy -o {d}/policy", "policy/bundle.pbb"))
+    return steps
+
+
+RECIPES = {"paper": _paper, "beyond-paper": _beyond, "vision": _vision, "mujoco": _mujoco}
 DESCRIPTIONS = {
     "paper": "the paper's recipe on 50 training scenes (docs/reproduction.md)",
     "beyond-paper": "issue 16: 400 training scenes, the encoder fine-tuned on them, DAgger with the scripted operator",
+    "mujoco": "the paper's recipe in the MuJoCo cloth world: an LSTM that reads every frame, the oracle, "
+              "the controls (mean replay, constant frame, frame 0 only) and the camera's noise and brightness",
     "vision": "issue 21: recoveries, the encoder taught the plan from 12,000 first frames, the 4 of 6 LSTM seeds that fold most on validation scenes merged; read-back and a policy pack",
 }
 

@@ -1358,6 +1358,7 @@ MODE_ARGV = {   # command -> the smallest argv of one mode (inputs need not exis
     ("run",): lambda m: ["run", "--policy", "P", "--data", "D", "--backend", m],
     ("rollout",): lambda m: ["rollout", "--policy", "P", "--backend", m],
     ("data", "import"): lambda m: ["data", "import", m, "SRC", "-o", "OUT"],
+    ("data", "synth"): lambda m: ["data", "synth", "-o", "OUT", "--world", m],
     ("train", "ensemble"): lambda m: ["train", "ensemble", "A", "B", "C", "-o", "OUT"]
     + (["--select", "2"] if m == "select" else []),
 }
@@ -1405,7 +1406,8 @@ def test_the_mode_table_names_every_option_of_its_commands():
         dests = {a.dest for a in subparser_of(ap, path)._actions if a.dest != "help"}
         assert dests == set(modes.everywhere) | set(modes.only), (path, dests ^ (set(modes.everywhere) | set(modes.only)))
         assert not set(modes.everywhere) & set(modes.only), path
-        selector = {"export": "format", "run": "backend", "rollout": "backend", "data": "kind"}.get(path[0])
+        selector = {("export",): "format", ("run",): "backend", ("rollout",): "backend", ("data", "import"): "kind",
+                    ("data", "synth"): "world"}.get(path)
         if selector:
             choices = next(a.choices for a in subparser_of(ap, path)._actions if a.dest == selector)
             assert sorted(modes.modes) == sorted(choices), path

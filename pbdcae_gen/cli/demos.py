@@ -8,6 +8,7 @@ from ..data.show import show_episode
 from ..data.synthesize import synthesize
 from ..synth.script import HAND_STARTS
 from ..vision.config import PRESETS, preset
+from ..worlds import DEFAULT_WORLD, WORLDS
 from .hardware import _refuse_existing
 
 
@@ -30,9 +31,10 @@ def _size_of(args) -> tuple[int, int]:
 
 def cmd_data_synth(args) -> None:
     h, w = _size_of(args)
+    hand_start = args.hand_start or ("home" if args.world == "mujoco" else "grasp")
     r = synthesize(args.output, args.episodes, args.seed, h, w, args.length, progress=not args.quiet,
                    force=args.force, val_every=args.val_every, recovery_rate=args.recovery_rate,
-                   hand_start=args.hand_start)
+                   hand_start=hand_start, world=args.world, workers=args.workers)
     print(f"wrote {args.output}: {r['episodes']} episodes, {r['frames']} frames of {h}x{w} "
           f"({r['frames'] / r['seconds']:.0f} frames/s); scripted fold succeeded in {r['fold_success']}"
           + (f"; {r['recoveries']} with a missed and retried grasp" if args.recovery_rate > 0 else ""))
@@ -108,10 +110,14 @@ def register(groups: dict) -> None:
                    help="every N-th episode (N-1, 2N-1, ...) is validation (3: the paper's 50/25 of 75)")
     p.add_argument("--recovery-rate", type=FRACTION, default=0.0,
                    help="fraction of episodes whose first grasp misses and is retried (default 0)")
-    p.add_argument("--hand-start", choices=HAND_STARTS, default="grasp",
-                   help="the operator's right hand at frame 0: 'grasp' (default, every earlier file) already "
-                        "turned to the grasp's roll; 'home' at the home posture, as a rollout starts, turning "
-                        "during the first approach")
+    p.add_argument("--hand-start", choices=HAND_STARTS, default=None,
+                   help="the operator's right hand at frame 0: 'grasp' (the fold-line default, every earlier file) "
+                        "already turned to the grasp's roll; 'home' at the home posture, as a rollout starts, "
+                        "turning during the first approach (the mujoco world's only start)")
+    p.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD,
+                   help="fold-line (default): the rendered fold-line towel; mujoco: MuJoCo physics, a flex cloth")
+    p.add_argument("--workers", type=count(1, 256), default=1,
+                   help="--world mujoco: episodes simulated in this many processes side by side")
     p.add_argument("--force", action="store_true", help="replace an existing file")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_data_synth)

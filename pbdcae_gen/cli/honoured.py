@@ -51,8 +51,18 @@ TABLE: dict[tuple[str, ...], Modes] = {
         {"isa": frozenset({"cpu"}), "color": IMAGE_BACKENDS}, tuple(sorted(IMAGE_BACKENDS))),
     ("rollout",): Modes(
         _flag_value("--backend"), _value("backend"),
-        _POLICY_COMMON | {"episodes", "steps", "seed", "world", "output", "record", "force", "quiet"},
-        {"isa": frozenset({"cpu"}), "color": IMAGE_BACKENDS}, tuple(sorted(IMAGE_BACKENDS | {"oracle"}))),
+        frozenset({"policy", "backend", "episodes", "steps", "seed", "world", "output", "record", "force", "quiet"}),
+        {"isa": frozenset({"cpu"}), "color": IMAGE_BACKENDS,
+         # what the policy is shown: an image encoder's input (runtime/views.py); the oracle ignores frames
+         **{d: IMAGE_BACKENDS for d in ("view", "frame_noise", "brightness")},
+         # an LSTM's threads and how its command is applied: the mean-trajectory control has neither
+         **{d: IMAGE_BACKENDS | {"oracle"} for d in ("threads", "max_joint_step", "gripper_rule")}},
+        tuple(sorted(IMAGE_BACKENDS | {"oracle", "mean-replay"}))),
+    ("data", "synth"): Modes(
+        _flag_value("--world"), _value("world"),
+        frozenset({"output", "episodes", "seed", "size", "preset", "length", "val_every", "recovery_rate",
+                   "hand_start", "world", "force", "quiet"}),
+        {"workers": frozenset({"mujoco"})}, ("fold-line", "mujoco")),
     ("data", "import"): Modes(
         lambda kind: f"data import {kind}", _value("kind"),
         frozenset({"kind", "sources", "output", "size", "preset", "val_every", "rate_hz", "force"}),

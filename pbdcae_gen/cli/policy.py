@@ -6,10 +6,12 @@ import os
 from ..artefacts import FLOAT_PACK, HLS_PROJECT, POLICY_FOLDER, POLICY_PACK, identify, open_encoder
 from ..common.atomic import output_folder
 from ..common.errors import PbdcaeError
-from ..common.options import CPU_ISAS, NONNEGATIVE, SEED, THREADS, count
+from ..common.options import CPU_ISAS, NONNEGATIVE, POSITIVE, SEED, THREADS, count
 from ..common.outputs import check_output
 from ..runtime.gripper import RULES, make_rule
 from ..runtime.rollout import replay, rollout
+from ..runtime.views import VIEWS, MeanReplay, ViewedPolicy, check_view
+from ..worlds import DEFAULT_WORLD, WORLDS
 from .hardware import _refuse_existing
 
 
@@ -48,17 +50,21 @@ def cmd_run(args) -> None:
 
 
 def cmd_rollout(args) -> None:
+    check_view(args.view, args.frame_noise, args.brightness)
     if args.output:
         check_output(args.output, [args.policy])
         _refuse_existing([os.path.join(args.output, "rollouts.json")], args.force)
     if args.record:
         check_output(args.record, [args.policy])
         _refuse_existing([args.record], args.force)
-    pol = _policy(args)
+    if args.backend == "mean-replay":
+        pol = MeanReplay(args.policy)      # the options it does not use are refused (cli/honoured.py)
+    else:
+        pol = ViewedPolicy(_policy(args), args.view, args.frame_noise, args.brightness, args.seed)
     with output_folder(args.output, "rollouts"):
         s = rollout(pol, args.episodes, args.seed, args.steps, pol.height, pol.width, args.output,
-                    progress=not args.quiet, record=args.record, force=args.force)
-    print(f"closed loop, {s['episodes']} episode(s) x {s['steps']} steps, backend {args.backend}: "
+                    progress=not args.quiet, record=args.record, force=args.force, world=args.world)
+    print(f"closed loop in {args.world}, {s['episodes']} episode(s) x {s['steps']} steps, backend {args.backend}: "
           f"fold success {s['successes']}/{s['episodes']} ({100 * s['success_rate']:.0f} %)"
           + (f"; wrote {args.output}/rollouts.json" if args.output else "")
           + (f"; recorded the episodes in {args.record}" if args.record else ""))
@@ -69,14 +75,16 @@ def register(groups: dict) -> None:
     sub = groups["top"]
     bench = groups["bench"]
     for name, helptext in (("run", "replay a recorded episode through the policy (open loop)"),
-                           ("rollout", "closed loop in the synthetic demonstrator")):
+                           ("rollout", "closed loop in a world: the fold-line demonstrator or MuJoCo")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--policy", required=True, help="`train lstm` run folder, or an exported folder with host/")
         p.add_argument("--backend", default="golden",
-                       choices=["torch", "golden", "cpu", "csim", "fpga"] + (["oracle"] if name == "rollout" else []),
+                       choices=["torch", "golden", "cpu", "csim", "fpga"] + (["oracle", "mean-replay"]
+                                                                             if name == "rollout" else []),
                        help="encoder: torch (float reference), golden (numpy), cpu (bit-packed C++), csim, fpga (on the board)"
-                            + ("; oracle: the demonstrator's towel state, for LSTMs trained with --encoder oracle"
-                               if name == "rollout" else ""))
+                            + ("; oracle: the world's hidden state, for LSTMs trained with --encoder oracle; "
+                               "mean-replay: the control that replays the mean trajectory of the training episodes "
+                               "of the demonstration file --policy names" if name == "rollout" else ""))
         p.add_argument("--color", default="rgb", choices=["rgb", "bgr"], help="channel order of the frames")
         p.add_argument("--isa", default="auto", choices=list(CPU_ISAS),
                        help="--backend cpu: the CPU encoder's code path (auto: the fastest this CPU has)")
@@ -95,6 +103,16 @@ def register(groups: dict) -> None:
             p.add_argument("--episodes", type=count(1, 100000), default=20)
             p.add_argument("--steps", type=count(2, 1000000), default=480)
             p.add_argument("--seed", type=SEED, default=0)
+            p.add_argument("--world", default=DEFAULT_WORLD, choices=WORLDS,
+                           help="fold-line: the rendered fold-line towel (fast); mujoco: MuJoCo physics, a flex "
+                                "cloth (worlds/mujoco)")
+            p.add_argument("--view", default="camera", choices=VIEWS,
+                           help="what the policy is shown (runtime/views.py): camera; grey, a constant frame; "
+                                "first, frame 0 throughout (the controls constant_frame and first_frame_only)")
+            p.add_argument("--frame-noise", type=NONNEGATIVE, default=0.0,
+                           help="Gaussian noise of this many grey levels added to every frame the policy sees")
+            p.add_argument("--brightness", type=POSITIVE, default=1.0,
+                           help="gain on every frame the policy sees (e.g. 0.8), before the noise")
             p.add_argument("-o", "--output")
             p.add_argument("--record", help="also write the rollouts as a demonstration file (.h5: frames, joints, "
                                             "gripper), e.g. for `data export lerobot`")

@@ -30,6 +30,7 @@ from ..common.errors import PbdcaeError
 from ..robot import GRIPPER_NAME, JOINT_NAMES
 
 FORMAT = "pbdcae-demos"
+ORACLE_DATASET = "oracle"      # a world's hidden state for the oracle diagnostic, never a policy input
 VERSION = 1
 SPLITS = ("train", "val")
 
@@ -66,7 +67,10 @@ class DemoWriter:
         self.count = 0
 
     def add_episode(self, name: str, frames: np.ndarray, joints: np.ndarray, gripper: np.ndarray, *,
-                    rate_hz: float, source: str, robot: str, split: str, **extra) -> None:
+                    rate_hz: float, source: str, robot: str, split: str, oracle: np.ndarray | None = None,
+                    **extra) -> None:
+        """oracle: a synthetic world's hidden state per frame (T, 7) for the oracle diagnostic
+        (synth/oracle.py FEATURE_NAMES), stored apart from what a recording holds."""
         where = f"{self.path}: episode {name}"
         frames = np.asarray(frames)
         joints = np.asarray(joints, dtype=np.float32)
@@ -86,6 +90,8 @@ class DemoWriter:
         g.create_dataset("frames", data=frames, chunks=(1, self.height, self.width, 3), compression="lzf")
         g.create_dataset("joints", data=joints)
         g.create_dataset("gripper", data=gripper)
+        if oracle is not None:
+            g.create_dataset(ORACLE_DATASET, data=np.asarray(oracle, np.float32).reshape(len(frames), -1))
         g.attrs.update({"rate_hz": float(rate_hz), "source": source, "robot": robot, "split": split})
         for k, v in extra.items():
             g.attrs[k] = v
@@ -241,6 +247,11 @@ class DemoFile:
         """The episode group's attributes (rate_hz, source, split and the free-form extras)."""
         return {k: (attr_text(v) if isinstance(v, (bytes, str)) else v)
                 for k, v in self.file["episodes"][name].attrs.items()}
+
+    def oracle(self, name: str) -> np.ndarray | None:
+        """The episode's stored oracle features (T, 7), None where the file has none."""
+        g = self.file["episodes"][name]
+        return g[ORACLE_DATASET][()].astype(np.float32) if ORACLE_DATASET in g else None
 
     def frames(self, name: str, index=slice(None)) -> np.ndarray:
         """Frames of one episode by int, slice or list of steps."""

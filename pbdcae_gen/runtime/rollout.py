@@ -1,11 +1,11 @@
-"""Closed loop in the synthetic demonstrator: `pbdcae-gen rollout` and `pbdcae-gen run`.
+"""Closed loop in a world (worlds/: fold-line or mujoco): `pbdcae-gen rollout` and `pbdcae-gen run`.
 
 rollout: for each episode a new scene (seeds (seed, i, 0x0110), never used by
 `data synth`), the robot at its home pose; every step the policy sees the
 rendered frame and the current joints and gripper, and its output is the next
-command the demonstrator executes.  Success is the towel's own criterion
-(synth/towel.py): folded, released, and the folded corner within 12 % of the
-towel diagonal from the diagonally opposite corner, at the end of the episode.
+command the world executes.  Success is the world's own test at the end of the
+episode (world.outcome(): the fold-line towel's criterion, synth/towel.py, or the
+cloth's, worlds/mujoco/success.py).
 
 run: replays a recorded episode through the policy, one step at a time, with
 the recorded frames and joints as input (open loop), and reports the
@@ -13,7 +13,6 @@ single-step joint error of the policy's predictions.
 """
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np
@@ -24,8 +23,8 @@ from ..data.demofile import DemoFile, DemoWriter
 from ..common.errors import PbdcaeError
 from ..common.atomic import write_json_atomic
 from ..robot import NUM_JOINTS
-from ..synth.scene import Demonstrator
 from ..synth.script import RATE_HZ
+from ..worlds import DEFAULT_WORLD, check_world, make_world
 
 
 def rollout_seed(seed: int, i: int) -> int:
@@ -34,16 +33,17 @@ def rollout_seed(seed: int, i: int) -> int:
 
 def rollout(policy, episodes: int, seed: int, steps: int, height: int = 142, width: int = 142,
             output: str | None = None, progress: bool = True, sheets: int = 2, record: str | None = None,
-            force: bool = False) -> dict:
+            force: bool = False, world: str = DEFAULT_WORLD) -> dict:
     """record: also write every rollout as an episode of a demonstration file (frames, the joints
     and gripper the robot was at for each frame), e.g. for `data export lerobot`."""
+    check_world(world)
     if episodes < 1:
         raise PbdcaeError(f"episodes {episodes}: expected >= 1")
     if steps < 2:
         raise PbdcaeError(f"steps {steps}: expected >= 2")
     writer = DemoWriter(record, height, width, force=force) if record else None
     try:
-        summary = _rollout(policy, episodes, seed, steps, height, width, output, progress, sheets, writer, tqdm)
+        summary = _rollout(policy, episodes, seed, steps, (height, width), output, (progress, sheets), writer, world)
     except BaseException:
         if writer is not None:
             writer.close(ok=False)
@@ -72,32 +72,34 @@ def drive(policy, demo, steps: int, executed=None):
         yield frame
 
 
-def _rollout(policy, episodes, seed, steps, height, width, output, progress, sheets, writer, tqdm) -> dict:
-    results = []
+def _rollout(policy, episodes, seed, steps, size, output, show, writer, world_name) -> dict:
+    progress, sheets = show
+    results, criterion = [], ""
     for i in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress):
-        demo = Demonstrator(height, width, rollout_seed(seed, i))
+        world = make_world(world_name, *size, rollout_seed(seed, i))
         kept, states = [], []
-        for frame in drive(policy, demo, steps):
-            kept.append(frame)
-            states.append((np.array(demo.joints, np.float32), float(demo.gripper)))
-        s = demo.towel.state()
-        results.append({"episode": i, "seed": demo.seed, "success": bool(s["success"]),
-                        "fold_error_m": None if math.isinf(s["fold_error_m"]) else round(s["fold_error_m"], 4),
-                        "folded": s["phi_deg"] >= 179.9, "grasped_at_end": s["grasped"]})
+        try:
+            for frame in drive(policy, world, steps):
+                kept.append(frame)
+                states.append((np.array(world.joints, np.float32), float(world.gripper)))
+            results.append({"episode": i, "seed": world.seed, **world.outcome()})
+            criterion = world.criterion
+        finally:
+            world.close()
         if writer is not None:     # step t: the frame the policy saw and where the robot was then
             writer.add_episode(f"rollout{i:04d}", np.stack(kept), np.stack([j for j, _ in states]),
                                np.array([[g] for _, g in states], np.float32), rate_hz=RATE_HZ,
-                               source=f"rollout:{policy.backend}", robot="pbdcae-synth (Nextage-Open-like, 2x6 DoF)",
-                               split="train", seed=demo.seed, fold_success=bool(s["success"]))
+                               source=f"rollout:{policy.backend}:{world_name}", robot=world.robot,
+                               split="train", seed=world.seed, fold_success=results[-1]["success"])
         if output and i < sheets:
             _sheet(np.stack(kept), os.path.join(output, f"rollout_{i:02d}.png"), results[-1])
     rate = sum(r["success"] for r in results) / len(results)
-    summary = {"episodes": episodes, "steps": steps, "seed": seed, "backend": policy.backend,
+    view = policy.settings() if hasattr(policy, "settings") else {}
+    summary = {"world": world_name, **view, "episodes": episodes, "steps": steps, "seed": seed, "backend": policy.backend,
                "max_joint_step_deg": float(getattr(policy, "max_joint_step_deg", 0.0)),
                "gripper_rule": getattr(getattr(policy, "gripper_rule", None), "name", "raw"),
                "success_rate": rate, "successes": sum(r["success"] for r in results),
-               "criterion": "towel folded and released, folded corner within 0.12 x diagonal of the opposite corner",
-               "results": results}
+               "criterion": criterion, "results": results}
     if output:
         write_json_atomic(os.path.join(output, "rollouts.json"), summary, sort_keys=False)
     return summary

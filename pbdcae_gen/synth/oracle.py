@@ -71,10 +71,16 @@ def aim_at_misses(features: np.ndarray, joints: np.ndarray, spans) -> np.ndarray
 
 
 def dataset_features(demos) -> dict[str, np.ndarray]:
-    """{episode: (T, 7)} for every episode of an open demonstration file (synthetic ones only)."""
+    """{episode: (T, 7)} for every episode of an open demonstration file (synthetic ones only): a
+    world's stored features where the file has them (the MuJoCo world records its own), else the
+    fold-line scene's commands replayed."""
     out = {}
     for name in demos.names():
         attrs = demos.attrs(name)
+        stored = demos.oracle(name)
+        if stored is not None:
+            out[name] = stored
+            continue
         if attrs.get("source") != "synthetic" or "seed" not in attrs:
             raise PbdcaeError(f"{demos.path}: episode {name} is not a synthetic one with a 'seed' attribute "
                               f"(the oracle needs the demonstrator's scenes)")
@@ -90,10 +96,13 @@ class OracleFeatures:
 
     def bind(self, demo) -> None:
         self.demo = demo
-        self.corner = grasp_corner_index(demo.towel.corners())
+        # a world with its own hidden-state features (worlds/mujoco) answers for itself
+        self.corner = None if hasattr(demo, "oracle_features") else grasp_corner_index(demo.towel.corners())
 
     def __call__(self, frame) -> np.ndarray:
         if self.demo is None:
-            raise PbdcaeError("backend oracle: the oracle reads the demonstrator's towel; it runs only in "
-                              "`rollout` (closed loop in the synthetic demonstrator), not on recorded frames")
+            raise PbdcaeError("backend oracle: the oracle reads the world's hidden state; it runs only in "
+                              "`rollout` (closed loop in a world), not on recorded frames")
+        if self.corner is None:
+            return self.demo.oracle_features()
         return towel_features(self.demo.towel, self.corner)

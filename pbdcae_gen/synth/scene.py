@@ -4,6 +4,7 @@
     frame = demo.reset()                      # uint8 (H, W, 3), the robot at its home pose
     frame = demo.step(joints_deg, gripper)    # 12 joint angles (degrees), gripper 0 open .. 1 closed
     demo.towel.state()                        # grasped, phi, fold error, success
+    demo.outcome()                            # the success test, as every world reports it (worlds/base.py)
 
 A seed fixes everything random in a scene: towel pose, size and colours, table
 and floor colours, lighting, camera jitter, noise level and the noise itself.
@@ -91,9 +92,16 @@ def towel_step(towel, joints_deg: np.ndarray, gripper: float, was_closed: bool) 
     return closed
 
 
+CRITERION = "towel folded and released, folded corner within 0.12 x diagonal of the opposite corner"
+
+
 class Demonstrator:
     """One scene.  step() applies commanded joint angles and gripper, updates the
-    towel, and returns the next head-camera frame."""
+    towel, and returns the next head-camera frame.  The fold-line world of worlds/."""
+
+    name = "fold-line"
+    robot = "pbdcae-synth (Nextage-Open-like, 2x6 DoF)"
+    criterion = CRITERION
 
     def __init__(self, height: int = 142, width: int = 142, seed: int = 0, params: SceneParams | None = None):
         if height < 8 or width < 8:
@@ -130,6 +138,20 @@ class Demonstrator:
 
     def tip(self, side: str = "r") -> np.ndarray:
         return both_arms(self.joints)[side]["tip"]
+
+    def outcome(self) -> dict:
+        """success, and the towel's own figures (fold error in m, folded, held at the end)."""
+        s = self.towel.state()
+        err = s["fold_error_m"]
+        return {"success": bool(s["success"]), "fold_error_m": None if np.isinf(err) else round(float(err), 4),
+                "folded": s["phi_deg"] >= 179.9, "grasped_at_end": bool(s["grasped"])}
+
+    def hidden(self) -> dict:
+        """What only the oracle, the expert and diagnostics may read: the towel's state."""
+        return {"towel": self.towel.state()}
+
+    def close(self) -> None:
+        """Nothing to free (the MuJoCo world frees its renderer)."""
 
     def render(self) -> np.ndarray:
         p = self.params

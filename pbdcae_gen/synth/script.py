@@ -162,6 +162,7 @@ def scripted_plan(demo: Demonstrator, rng: np.random.Generator, length: int = NO
 
 
 RECOVERY_RNG_TAG = 0x2EC0
+SCRIPT_RNG_TAG = 0x5C21          # the operator's own stream: default_rng([seed, SCRIPT_RNG_TAG])
 
 
 def synthesize_episode(height: int, width: int, seed: int, length: int = NOMINAL_LENGTH,
@@ -170,7 +171,7 @@ def synthesize_episode(height: int, width: int, seed: int, length: int = NOMINAL
     float32 degrees, gripper (T, 1) float32, the final towel state, and whether the
     operator missed and retried its first grasp."""
     demo = Demonstrator(height, width, seed)
-    joints, grip, recovered = scripted_plan(demo, np.random.default_rng([seed, 0x5C21]), length,
+    joints, grip, recovered = scripted_plan(demo, np.random.default_rng([seed, SCRIPT_RNG_TAG]), length,
                                                 recovery_rate, np.random.default_rng([seed, RECOVERY_RNG_TAG]),
                                                 hand_start)
     frames = np.empty((len(joints), height, width, 3), dtype=np.uint8)
