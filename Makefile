@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 GEN    := $(VENV)/bin/pbdcae-gen
 DEMO   ?= build/demo
 
-.PHONY: install cross-tools test csim demo bench clean
+.PHONY: install cross-tools render-libs test csim demo bench clean
 
 install: $(VENV)/.installed
 
@@ -31,10 +31,22 @@ cross-tools: install
 	  || { echo "make: could not install $(CROSS_PKGS) with apt-get (log: $(VENV)/cross-tools.log); install them for the NEON tests" >&2; exit 1; }; \
 	fi
 
+# Mesa's EGL for MuJoCo's headless rendering (the mujoco world, tests/test_worlds.py): installed with
+# apt-get when a 8x8 EGL context cannot be made.
+RENDER_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri
+render-libs: install
+	@if ! MUJOCO_GL=egl $(PY) -c "import mujoco; mujoco.GLContext(8, 8).make_current()" >/dev/null 2>&1; then \
+	  echo "make: installing $(RENDER_PKGS) with apt-get for MuJoCo's EGL rendering"; \
+	  sudo=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	  { $$sudo apt-get update -q && DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -q $(RENDER_PKGS); } \
+	    > $(VENV)/render-libs.log 2>&1 \
+	  || { echo "make: could not install $(RENDER_PKGS) with apt-get (log: $(VENV)/render-libs.log); install them for the mujoco world" >&2; exit 1; }; \
+	fi
+
 # The whole suite (CI runs this): golden, torch-vs-golden, C-sim, CLI.
 # Two workers: the suite is mostly single-threaded compiles and training, and a file's module
 # fixtures stay in one worker (--dist loadfile), so they are built once.
-test: install cross-tools
+test: install cross-tools render-libs
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
 # Only the C-simulation tests (g++ build of the generated kernels vs the golden model).
@@ -42,14 +54,16 @@ csim: install
 	$(PY) -m pytest -q -m csim
 
 # The main job on the embedded default (paper preset), kept small enough for a CPU:
-# synthetic demonstrations -> train the PB-DCAE briefly -> PSNR -> Table I -> LSTM on its features
+# synthetic demonstrations (and one short MuJoCo-world episode) -> train the PB-DCAE briefly -> PSNR -> Table I -> LSTM on its features
 # -> the fastest zcu102 plan -> HLS project for zcu102 (+ host/ policy files, Vivado scripts) -> C-sim vs golden
 # -> policy replay on the C-sim -> the deploy folder (dry run, no bitstream) running the loop on the C-sim.
-demo: install
+demo: install render-libs
 	rm -rf $(DEMO)
 	mkdir -p $(DEMO)
 	$(GEN) data synth -o $(DEMO)/demos.h5 --episodes 6 --length 120 --seed 0 --quiet
 	$(GEN) data show $(DEMO)/demos.h5 --episode 0 -o $(DEMO)/episode0.png
+	$(GEN) data synth --world mujoco -o $(DEMO)/mujoco.h5 --episodes 1 --length 120 --seed 0 --quiet
+	$(GEN) data show $(DEMO)/mujoco.h5 --episode 0 -o $(DEMO)/mujoco_episode0.png
 	$(GEN) train dcae --variant pb --data $(DEMO)/demos.h5 -o $(DEMO)/runs/pb --epochs 1 --frames-per-epoch 512 --quiet
 	$(GEN) eval dcae $(DEMO)/runs/pb --data $(DEMO)/demos.h5 -o $(DEMO)/eval --max-frames 128
 	$(GEN) report $(DEMO)/runs/pb
