@@ -8,7 +8,8 @@ the MuJoCo robot has the demonstrator's geometry) turns the path into joint comm
 differs where a physical cloth needs it: it plans each segment when it gets there, from
 where the cloth is then (the world's hidden state: an operator sees the towel), and it checks
 its grasp.  After closing it lifts the fingers a little; if the carried corner did not come
-along (nothing between the pads, or another part of the towel), it reopens, rises, moves over
+along into the hand (nothing between the pads, or a part of the towel further in, which it puts
+back down first), it reopens, rises, moves over
 the corner where it now lies, and grasps again, up to MAX_RETRIES times.
 
 Recoveries on purpose (`recovery_rate`): in that fraction of episodes the first descent lands
@@ -28,11 +29,12 @@ from .world import ClothWorld
 
 MAX_RETRIES = 3
 GRASP_Z = 0.006             # m: fingertip height when it closes on the towel
-PLACE_Z = 0.008             # m: fingertip height when it lets the corner go over its target
+PLACE_Z = 0.012             # m: fingertip height when it lets the corner go over its target (the pads clear the towel)
 PLACE_SIGMA = 0.005         # m: the operator's placement error (per axis)
 OVERSHOOT = 0.012           # m past the target along the fold: the crease pulls a released corner back
 CHECK_LIFT = 0.03           # m: the lift that shows whether the corner came along
 CORNER_FOLLOWS = 0.012      # m: ... it did if the corner rose at least this much
+CORNER_GRID = 1             # ... and the held vertex is the corner or a grid neighbour (not towel further in)
 HORIZON = 4 * NOMINAL_LENGTH   # tremor and drift are drawn for this many steps
 
 
@@ -111,7 +113,11 @@ class ClothOperator:
         self.phase = self._judge
 
     def _judge(self):
-        followed = self._corner()[2] - self._corner_z0 >= CORNER_FOLLOWS and self.world.held is not None
+        c = self._corner()
+        held = self.world.held
+        n = self.world.spec.grid
+        near = held is not None and max(abs(held // n - self.corner_ij[0]), abs(held % n - self.corner_ij[1])) <= CORNER_GRID
+        followed = near and c[2] - self._corner_z0 >= CORNER_FOLLOWS
         if followed:
             self._carry()
         elif self.retries < MAX_RETRIES:
@@ -144,11 +150,12 @@ class ClothOperator:
         for s in tau:
             p = a + (goal - a) * s
             p[2] = a[2] + (goal[2] - a[2]) * s + self.lift * np.sin(np.pi * s)
-            self.queue.append((p, self.yaw, 1.0, False))
+            self.queue.append((p, self.yaw, 1.0, s > 0.8))                 # steady over the target
         self.tip = goal
         self._hesitate(1.0)
-        self._hold(self._dur(12), 0.0)                                     # open
-        self._move(self.tip + [0.0, 0.0, 0.09], self._dur(25), 0.0)
+        # steady hands while letting go: a pad pressed into the towel lifts the corner with it
+        self._hold(self._dur(12), 0.0, near=True)                          # open
+        self._move(self.tip + [0.0, 0.0, 0.09], self._dur(25), 0.0, near=True)
         self._home()
 
     def _home(self):
