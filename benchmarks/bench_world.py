@@ -30,6 +30,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from pbdcae_gen.synth.script import NOMINAL_LENGTH, RATE_HZ             # noqa: E402
 from pbdcae_gen.worlds.mujoco.operator import operator_episode          # noqa: E402
+from pbdcae_gen.worlds.mujoco.scene import ClothSpec                    # noqa: E402
 from pbdcae_gen.worlds.mujoco.world import ClothWorld                   # noqa: E402
 
 
@@ -77,7 +78,7 @@ def main() -> None:
            "steps_per_s": round(steps / wall, 1), "render_ms_per_frame_wall": round(1e3 * Timed.render_s / steps, 2),
            "load_average_1min": round(os.getloadavg()[0], 2),
            "episodes": a.episodes, "steps_per_episode": round(steps / a.episodes, 1), "frame": f"{a.size}x{a.size}",
-           "grid": ClothWorld(8, 8).spec.grid, "cpu": cpu_model(), "cores": 1}
+           "grid": ClothSpec().grid, "cpu": cpu_model(), "cores": 1}
     print(json.dumps(out, indent=1))
     if a.json:
         with open(a.json, "w") as f:
