@@ -206,3 +206,28 @@ def test_foreground_weighted_loss(tiny_demos, tmp_path):
         assert np.array_equal(ints[k], run_encoder(bundle, frames[k])[bundle.layers[-1].name])
     plain_run = train(_settings(tiny_demos, tmp_path / "plain"))
     assert plain_run is not None and not _same(_weights(tmp_path / "whole"), _weights(tmp_path / "plain"))
+
+
+def test_camera_augment_shows_a_camera_and_keeps_the_target_clean(tiny_demos, tmp_path, monkeypatch):
+    """camera_view: per-frame gain within 1 +- 0.2, noise up to sigma, the same draw for the same
+    (seed, step); training with it reconstructs the clean frames (the loss sees the clean x)."""
+    from pbdcae_gen.vision import train as T
+    x = torch.full((64, 3, 6, 6), 100.0)
+    a, b = T.camera_view(x, 8.0, 3, 7), T.camera_view(x, 8.0, 3, 7)
+    assert torch.equal(a, b) and not torch.equal(a, T.camera_view(x, 8.0, 3, 8))
+    means, sds = a.mean((1, 2, 3)), a.std((1, 2, 3))
+    assert 78 <= float(means.min()) < 95 and 105 < float(means.max()) <= 122 and float(sds.max()) < 10
+    assert float((T.camera_view(x, 0.0, 3, 7) - x).std((1, 2, 3)).max()) == 0.0     # sigma 0: the gain alone
+    seen = {}
+    real = T.reconstruction_loss
+    def spy(recon, target, weight):
+        seen.setdefault("target", target.detach().clone())
+        return real(recon, target, weight)
+    monkeypatch.setattr(T, "reconstruction_loss", spy)
+    s = TrainSettings(data=str(tiny_demos), output=str(tmp_path / "r"), preset="tiny", epochs=1, batch_size=4,
+                      frames_per_epoch=8, val_frames=4, device="cpu", progress=False, camera_augment=8.0)
+    train(s)
+    assert float(seen["target"].frac().abs().max()) == 0.0 and json.loads((tmp_path / "r" / "run.json").read_text())
+    assert main(["train", "dcae", "--data", str(tiny_demos), "-o", str(tmp_path / "d"), "--preset", "tiny",
+                 "--init-from", str(tmp_path / "r"), "--dense-only", "--aux-weight", "1", "--camera-augment", "4",
+                 "--quiet"]) == 2

@@ -20,9 +20,9 @@ def cmd_train_dcae(args) -> None:
     s = settings_from(TrainSettings, args, init_from=args.init_from or "", progress=not args.quiet)
     if args.dense_only:
         from ..motion.dense_tune import train_dense   # lazy: it loads torch
-        if args.foreground_weight or args.checkpoint_every or args.workers:
+        if args.foreground_weight or args.checkpoint_every or args.workers or args.camera_augment:
             raise PbdcaeError("--dense-only trains the motion head alone on cached convolution outputs: "
-                              "--foreground-weight, --checkpoint-every and --workers do not apply")
+                              "--foreground-weight, --checkpoint-every, --workers and --camera-augment do not apply")
         r = train_dense(s)
         print(f"{args.output}: {r.get('epoch', 0)} epoch(s) of the dense layers, motion-head loss "
               f"{r.get('aux_loss', float('nan')):.4f} (normalized MSE; convolutions of {args.init_from} kept)")
@@ -91,6 +91,9 @@ def register(groups: dict) -> None:
     p.add_argument("--foreground-weight", type=number(0.0, 1e6), default=0.0,
                    help="pixels off the scene's static background (towel, arms) weigh 1 + this in the loss "
                         "(0: the paper's plain MSE; synthetic data only)")
+    p.add_argument("--camera-augment", type=number(0.0, 64.0), default=0.0, metavar="SIGMA",
+                   help="show each training frame as a camera might: brightness x 0.8..1.2 and Gaussian noise of "
+                        "up to SIGMA grey levels, the reconstruction target clean (0: off, the paper)")
     p.add_argument("--aux-weight", type=number(0.0, 1e6), default=0.0,
                    help="weight of a motion head on the features: the joints at the next gripper change and "
                         "--aux-ahead steps later, from the recording (0: reconstruction only, the paper)")
