@@ -111,6 +111,23 @@ class TrainSettings(RunSettings):
     taught_frames_only: bool = False  # True: sample only the frames the head is taught (reconstruction sees those only)
     aux_joint_weight: str = ""       # "NAME=W,...": the head's loss weighs those joints W times (joint_weights)
     dense_only: bool = False         # motion/dense_tune.py: the dense layers alone, convolutions frozen
+    camera_augment: float = 0.0      # > 0: inputs shown through a camera (camera_view), targets clean
+
+
+CAMERA_GAIN = 0.2                    # camera_view's exposure: a gain in 1 +- this per frame
+
+
+def camera_view(x: torch.Tensor, sigma: float, seed: int, step: int) -> torch.Tensor:
+    """A batch (N, 3, H, W) in grey levels as a camera might show it: each frame's brightness x a
+    gain in 1 +- CAMERA_GAIN, then Gaussian noise of sigma in 0..`sigma` grey levels, clipped and
+    rounded.  The reconstruction target stays the clean frame: a denoising encoder whose features
+    hold still under a real camera's noise and exposure.  Seeded by (seed, step): a resumed run
+    draws what the uninterrupted one did."""
+    g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, step, 0xCA]).generate_state(1)[0]))
+    n = x.shape[0]
+    gain = 1.0 + CAMERA_GAIN * (2 * torch.rand(n, 1, 1, 1, generator=g) - 1)
+    noise = sigma * torch.rand(n, 1, 1, 1, generator=g) * torch.randn(x.shape, generator=g)
+    return torch.clamp(torch.round(x * gain.to(x.device) + noise.to(x.device)), 0.0, 255.0)
 
 
 def epoch_order(seed: int, epoch: int, n: int, frames_per_epoch: int) -> np.ndarray:
@@ -269,7 +286,8 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
             lr = step_lr(s, state["global_step"], total_steps)
             for group in opt.param_groups:
                 group["lr"] = lr
-            recon, z = net(x)
+            recon, z = net(camera_view(x, s.camera_augment, s.seed, state["global_step"])
+                            if s.camera_augment > 0 else x)
             weight = None
             if backgrounds is not None:
                 bg = backgrounds[torch.from_numpy(train_set.index[np.asarray(idx), 0])].to(d.device)
