@@ -83,7 +83,8 @@ def encoder(backend: str, bundle, manifest: dict, args):
         except EncoderError as exc2:
             fail(exc2)
     if backend == "cpu":
-        print(f"CPU encoder, path {enc.path}, {args.threads} thread(s)")
+        print(f"CPU encoder, path {enc.path}, {args.threads} thread(s) asked"
+              + ("" if args.threads == 1 else " (it keeps as many as make a frame faster)"))
     return enc.integers
 
 

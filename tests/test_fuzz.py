@@ -1451,6 +1451,8 @@ def test_contradicting_and_duplicate_inputs_are_refused(world, tmp_path, capsys)
     rc, err = check_contract(["export", fp, "--format", "qonnx", "-o", tmp_path / "q.onnx"], capsys, tmp_path,
                              tmp_path / "q.onnx")
     assert rc == 2 and str(fp) in err and "--variant" not in err and "float encoder" in err, err
+    rc, err = check_contract(["report", fp, "--fold", "conv1=2x2"], capsys, tmp_path)    # no plan to apply it to
+    assert rc == 2 and "--fold conv1=2x2: a plan option" in err and "float encoder" in err, err
 
 
 @pytest.mark.parametrize("crf", [-1, 64, "30", 30.0, True])
@@ -1490,3 +1492,24 @@ def test_a_file_where_an_output_folder_goes_is_named_as_such(world, board_projec
     rc, err = check_contract(argv, capsys, world, out)
     assert rc == 2 and ("is not a folder" in err or "is a file" in err) and "File exists" not in err, (writer, err)
     assert out.read_text() == "mine"
+
+
+LSTM_SMALL = ("train", "lstm", "--encoder", "{root}/run", "--data", "{root}/demos.h5", "-o", "{out}", "--epochs", "1",
+              "--batch-size", "2", "--device", "cpu", "--quiet")
+DCAE_SMALL = ("train", "dcae", "--data", "{root}/demos.h5", "-o", "{out}", "--preset", "tiny", "--epochs", "1",
+              "--batch-size", "4", "--val-frames", "4", "--device", "cpu", "--quiet")
+
+
+@pytest.mark.parametrize("base,extra,needs", [
+    (LSTM_SMALL, ("--plan-ridge", "5"), "--plan-head"), (LSTM_SMALL, ("--chunk-weight", "2"), "--chunk N > 0"),
+    (LSTM_SMALL, ("--event-window", "3"), "--event-weight > 0"),
+    (LSTM_SMALL, ("--lr-min", "1e-5"), "--lr-schedule cosine"), (DCAE_SMALL, ("--lr-min", "1e-5"), "--lr-schedule cosine"),
+    (DCAE_SMALL, ("--aux-ahead", "3"), "--aux-weight > 0"), (DCAE_SMALL, ("--aux-target", "held"), "--aux-weight > 0"),
+    (DCAE_SMALL, ("--aux-frames", "4"), "--aux-weight > 0"),
+], ids=lambda v: "-".join(v) if isinstance(v, tuple) and len(v) == 2 else None)
+def test_a_setting_the_run_would_not_use_is_refused(world, tmp_path, capsys, base, extra, needs):
+    """A training option that depends on another (its weight, its schedule, its head) given without
+    it: one line naming both, before the run folder exists."""
+    out = tmp_path / "r"
+    rc, err = check_contract([a.format(root=world, out=out) for a in base] + list(extra), capsys, world, out)
+    assert rc == 2 and extra[0] in err and f"used only with {needs}" in err, err

@@ -9,6 +9,7 @@ import numpy as np
 
 from golden import LstmRuntime
 from pbdcae_board import blas
+from pbdcae_board.cpu import helpful_threads
 from pbdcae_board.loop import BoardPolicy, lstm_matrices
 from pbdcae_gen.runtime import cpu_encoder
 
@@ -62,26 +63,28 @@ def test_this_machine_s_blas_is_found_and_limited():
     assert [lib.get() for lib in limiter.libraries] == before
 
 
-class FakeEngine:
-    """An encoder whose frame takes `seconds[n]` on n threads."""
-
-    def __init__(self, seconds):
-        self.seconds, self.runs = seconds, []
-
-    def run(self, frame, all_layers, threads):
-        self.runs.append(threads)
-        time.sleep(self.seconds[threads])
-
-
-class FakeBundle:
-    input_shape = (8, 8, 3)
+def _engine(seconds):
+    """run(frame, n) of an encoder whose frame takes seconds[n] on n threads."""
+    def run(frame, n):
+        time.sleep(seconds[n])
+    return run
 
 
 def test_more_threads_only_where_they_help():
-    slow = FakeEngine({1: 0.001, 2: 0.003})                  # a second thread costs more than it gives
-    assert cpu_encoder.helpful_threads(slow, FakeBundle(), 2)[0] == 1
-    fast = FakeEngine({1: 0.004, 2: 0.002, 4: 0.0015})
-    best, timings = cpu_encoder.helpful_threads(fast, FakeBundle(), 4)
+    shape = (8, 8, 3)
+    assert helpful_threads(_engine({1: 0.001, 2: 0.003}), shape, 2)[0] == 1   # a second thread costs more
+    best, timings = helpful_threads(_engine({1: 0.004, 2: 0.002, 4: 0.0015}), shape, 4)
     assert best == 4 and set(timings) == {1, 2, 4}
-    marginal = FakeEngine({1: 0.0040, 2: 0.0039})            # under 10 % faster: not worth a thread
-    assert cpu_encoder.helpful_threads(marginal, FakeBundle(), 2)[0] == 1
+    assert helpful_threads(_engine({1: 0.0040, 2: 0.0039}), shape, 2)[0] == 1  # under 10 % faster: not worth it
+
+
+def test_both_cpu_encoders_calibrate(monkeypatch):
+    """The PC's (pybind11) and the board's (C ABI) encoder keep the calibrated count."""
+    from conftest import get_model
+    from pbdcae_gen.vision.export import model_to_bundle
+    bundle = model_to_bundle(get_model("tiny"))
+    monkeypatch.setattr(cpu_encoder, "helpful_threads", lambda run, shape, asked: (1, {1: 0.1, asked: 0.2}))
+    enc = cpu_encoder.CpuEncoder(bundle, threads=2)
+    assert (enc.threads, enc.threads_asked) == (1, 2)
+    monkeypatch.setattr(cpu_encoder, "helpful_threads", lambda run, shape, asked: (asked, {1: 0.2, asked: 0.1}))
+    assert cpu_encoder.CpuEncoder(bundle, threads=2).threads == 2

@@ -387,7 +387,7 @@ def test_encoder_with_motion_head_resumes_exactly_and_stays_golden_exact(rec_dem
     with pytest.raises(PbdcaeError, match="aux_weight"):
         train(TrainSettings(output=str(tmp_path / "cut"), resume=True, **{**base, "aux_weight": 1.0}))
     # the head changed the encoder (it is not the reconstruction-only one) ...
-    plain = dict(base, aux_weight=0.0)
+    plain = {**{k: v for k, v in base.items() if k != "aux_ahead"}, "aux_weight": 0.0}   # no head: no targets
     train(TrainSettings(output=str(tmp_path / "plain"), **plain))
     c, _ = load_checkpoint(str(tmp_path / "plain"))
     assert not all(torch.equal(a.state_dict()[k], c.state_dict()[k]) for k in a.state_dict())

@@ -23,6 +23,7 @@ from ..hls.vectors import test_frames
 from ..lstm.export import host_files
 from ..runtime.deploy import deploy
 from ..vision.config import PRESETS, VARIANTS, preset
+from .honoured import PLAN_OPTIONS
 
 
 def _plan(bundle, args):
@@ -63,6 +64,12 @@ def cmd_init(args) -> None:
 
 def cmd_report(args) -> None:
     cfg, bundle = open_model_config(args.model)
+    given = [d for d in PLAN_OPTIONS if getattr(args, d) not in (None, [])]
+    if bundle is None and given:            # a float encoder has Table I only: no plan to apply them to
+        value = getattr(args, given[0])
+        raise PbdcaeError(f"{given[0]} {value[0] if isinstance(value, list) else value}: a plan option, but "
+                          f"{args.model} is variant "
+                          f"{cfg.variant} (a float encoder: Table I only, no hardware plan)")
     print(f"Table I for {args.model} ({cfg.height}x{cfg.width}x3, conv {list(cfg.conv_channels)}, "
           f"fc {list(cfg.fc_widths)}, features {cfg.feature_size}, variant {cfg.variant})")
     print(table_one(cfg))

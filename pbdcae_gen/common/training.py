@@ -50,6 +50,8 @@ def check_common_settings(s, min_batch: int = 1) -> None:
         raise PbdcaeError(f"lr_schedule {s.lr_schedule!r}: expected one of {', '.join(LR_SCHEDULES)}")
     if not 0 <= s.lr_min <= s.lr:
         raise PbdcaeError(f"lr_min {s.lr_min}: expected 0 <= lr_min <= lr ({s.lr})")
+    refuse_unused_settings(s, [("lr_min", s.lr_schedule == "cosine", "`lr_schedule` cosine (a constant rate "
+                                                                        "has no minimum)")])
     if s.seed < 0:
         raise PbdcaeError(f"seed {s.seed}: expected >= 0")
     if s.threads < 0:
@@ -208,3 +210,14 @@ def restore_train_state(ckpt: str, ts, opt, state: dict, epochs: int, steps_per_
         from .errors import NothingToDo
         raise NothingToDo(f"{os.path.dirname(ckpt) or '.'}: already trained its {epochs} epochs; nothing to do "
                           f"(give `epochs` > {epochs} to continue it)")
+
+
+def refuse_unused_settings(s, rules) -> None:
+    """rules: (field, whether the run uses it, what it needs).  A field set to other than its
+    default that the run would not use is refused, naming it and what it needs: a setting that
+    does nothing is a mistake the user should hear of (`--chunk-weight 2` without `--chunk`)."""
+    defaults = {f.name: f.default for f in dataclasses.fields(s)}
+    for name, used, needs in rules:
+        value = getattr(s, name)
+        if not used and value != defaults[name]:
+            raise PbdcaeError(f"{name} {value!r}: used only with {needs}; expected it left out")

@@ -49,7 +49,8 @@ from .visits import dagger_targets, load_visits, visit_files
 from ..robot import MOTOR_DIMS, NUM_GRIPPERS, NUM_JOINTS, joint_slice
 from ..common.runlog import EpochLog
 from ..common.training import (RunSettings, check_common_settings, checkpoint_replacing, cleanup_failed_start,
-                               check_run_start, restore_train_state, scheduled_lr, write_run_settings)
+                               check_run_start, refuse_unused_settings, restore_train_state, scheduled_lr,
+                               write_run_settings)
 
 LOG_FIELDS = ["epoch", "global_step", "loss", "loss_multi", "loss_single", "loss_state", "loss_dagger",
               "loss_chunk", "val_joint_rmse_deg", "lr", "epoch_s", "wall_s"]
@@ -376,6 +377,9 @@ def _train_lstm(s: LstmSettings, stop_after_steps: int) -> dict:
     for name in ("feature_weight", "gripper_weight"):
         if not (getattr(s, name) >= 0 and math.isfinite(getattr(s, name))):
             raise PbdcaeError(f"{name} {getattr(s, name)}: expected a finite number >= 0")
+    refuse_unused_settings(s, [("chunk_weight", s.chunk > 0, "`chunk` N > 0 (the chunk head's weight)"),
+                               ("event_window", s.event_weight > 0, "`event_weight` > 0 (the steps it weighs)"),
+                               ("plan_ridge", s.plan_head, "`plan_head` (the penalty of its read-out)")])
     device = pick_device(s.device)
     if s.encoder != oracle.ORACLE:
         s.encoder = os.path.abspath(resolve_model_path(s.encoder))

@@ -10,13 +10,13 @@ FPGA and for every loop that encodes many frames (feature extraction, eval, the 
 from __future__ import annotations
 
 import struct
-import time
 from pathlib import Path
 
 import numpy as np
 
 from golden.bundle import CONV, POOL, Bundle
 from golden.encoder import FrameError, check_frame
+from pbdcae_board.cpu import helpful_threads
 
 from ..common.errors import PbdcaeError
 from ..common.native import host_extension, hw_dir
@@ -127,8 +127,9 @@ class CpuEncoder:
         self.path = self._enc.describe()            # ... with its variant (NEON: conv1 by sdot or not)
         self.threads_asked = threads
         self.thread_timings: dict[int, float] = {}
-        if threads > 1:
-            self.threads, self.thread_timings = helpful_threads(self._enc, bundle, threads)
+        if threads > 1:        # the board's rule (pbdcae_board/cpu.py), on this machine's engine
+            self.threads, self.thread_timings = helpful_threads(
+                lambda frame, n: self._enc.run(frame, False, n), tuple(bundle.input_shape), threads)
 
     def _frame(self, frame) -> np.ndarray:
         check_frame(self.bundle, frame)
@@ -145,35 +146,6 @@ class CpuEncoder:
     def run_layers(self, frame: np.ndarray) -> dict[str, np.ndarray]:
         """Every layer's output in the golden model's layout (bits uint8 0/1, integers int64)."""
         return golden_layout(self.bundle, self._enc.run(self._frame(frame), True, self.threads))
-
-
-THREAD_GAIN = 1.1          # more threads only when they make a frame at least 10 % faster
-CALIBRATION_RUNS = 7
-
-
-def helpful_threads(enc, bundle: Bundle, asked: int) -> tuple[int, dict[int, float]]:
-    """The thread count, of 1, 2, 4, ... up to `asked`, that encodes a frame fastest, a larger count
-    kept only when it beats the smaller by THREAD_GAIN (median of CALIBRATION_RUNS frames each,
-    interleaved so that a load arriving meanwhile weighs on all alike): a small encoder's layers
-    are done before a second thread has started, and a busy core makes its rows wait (measured:
-    2 threads 1.76 ms against 1 thread's 0.79 ms per paper frame on an idle 2-core Zen 5)."""
-    h, w, _ = bundle.input_shape
-    frame = np.ascontiguousarray(np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8))
-    counts = sorted({1, asked} | {2 ** k for k in range(1, asked.bit_length()) if 2 ** k < asked})
-    seconds: dict[int, list[float]] = {n: [] for n in counts}
-    for n in counts:                       # warm-up: thread pools started, caches filled
-        enc.run(frame, False, n)
-    for _ in range(CALIBRATION_RUNS):
-        for n in counts:
-            t0 = time.perf_counter()
-            enc.run(frame, False, n)
-            seconds[n].append(time.perf_counter() - t0)
-    median = {n: float(np.median(v)) for n, v in seconds.items()}
-    best = 1
-    for n in counts[1:]:
-        if median[n] * THREAD_GAIN <= median[best]:
-            best = n
-    return best, median
 
 
 def _integer_layer(lay) -> bool:

@@ -49,14 +49,15 @@ from .motion_head import joint_weights, motion_targets, target_normalization
 from .model import PBDCAE
 from ..common.runlog import EpochLog
 from ..common.training import (RunSettings, check_common_settings, checkpoint_replacing, cleanup_failed_start,
-                               check_run_start, restore_train_state, scheduled_lr, write_run_settings)
+                               check_run_start, refuse_unused_settings, restore_train_state, scheduled_lr,
+                               write_run_settings)
 from ..synth.scene import Demonstrator
 
 LOG_FIELDS = ["epoch", "global_step", "frames_seen", "train_loss", "train_psnr_db", "val_psnr_db", "lr",
               "epoch_s", "frames_per_s", "wall_s"]
 RESUME_MUST_MATCH = ("variant", "preset", "batch_size", "lr", "lr_schedule", "lr_min", "seed", "frames_per_epoch", "world_size", "init_from",
                      "foreground_weight", "aux_weight", "aux_ahead", "aux_target", "aux_frames", "taught_frames_only",
-                     "aux_joint_weight")
+                     "aux_joint_weight", "camera_augment")
 FOREGROUND_LEVELS = 20     # grey levels off the background that make a pixel foreground (sensor noise sigma <= 5)
 
 
@@ -178,8 +179,12 @@ def _train(s: TrainSettings, d: Dist, stop_after_steps: int) -> dict:
         raise PbdcaeError(f"foreground_weight {s.foreground_weight}: expected a finite number >= 0")
     if not (s.aux_weight >= 0 and math.isfinite(s.aux_weight)):
         raise PbdcaeError(f"aux_weight {s.aux_weight}: expected a finite number >= 0")
+    if not (math.isfinite(s.camera_augment) and 0 <= s.camera_augment <= 64):
+        raise PbdcaeError(f"camera_augment {s.camera_augment}: expected a noise sigma in 0..64 grey levels")
     if s.aux_ahead < 1:
         raise PbdcaeError(f"aux_ahead {s.aux_ahead}: expected a step count >= 1")
+    refuse_unused_settings(s, [(name, s.aux_weight > 0, "`aux_weight` > 0 (the motion head's targets)")
+                               for name in ("aux_ahead", "aux_target", "aux_frames")])
     if s.aux_joint_weight and not s.aux_weight > 0:
         raise PbdcaeError(f"aux_joint_weight {s.aux_joint_weight!r}: needs aux_weight > 0 (it weighs the motion "
                           f"head's loss), got {s.aux_weight}")
