@@ -337,7 +337,7 @@ def test_lerobot_dataset_trains_and_runs_a_pb_policy(tmp_path, capsys):
     assert main(["data", "import", "lerobot", str(ds), "-o", str(back), "--preset", "tiny"]) == 0
     f0, j0, g0, a0 = load(roll)
     f1, j1, g1, _ = load(back)
-    assert len(a0) == 2 and len(f0) == 14 and a0[0]["source"] == "rollout:golden"
+    assert len(a0) == 2 and len(f0) == 14 and a0[0]["source"] == "rollout:golden:fold-line"
     assert np.array_equal(j0, j1) and np.array_equal(g0, g1) and f0.shape == f1.shape
     assert main(["rollout", "--policy", str(tmp_path / "lstm"), "--episodes", "1", "--steps", "6",
                  "--record", str(roll), "--quiet"]) == 2                  # an existing file needs --force
