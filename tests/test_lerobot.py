@@ -28,7 +28,7 @@ from pbdcae_gen.cli import main
 from pbdcae_gen.data.demofile import open_demos
 from pbdcae_gen.data.synthesize import synthesize
 from pbdcae_gen.robot import JOINT_NAMES
-from pbdcae_gen.vision.qonnx_export import frame_to_input
+from pbdcae_gen.vision.qonnx_export import frame_to_input, host_features
 
 FIXTURES = Path(__file__).parent / "fixtures" / "lerobot"
 HEAD, BIMANUAL, HEAD_V21 = FIXTURES / "v30_head", FIXTURES / "v30_bimanual", FIXTURES / "v21_head"
@@ -347,9 +347,11 @@ def test_lerobot_dataset_trains_and_runs_a_pb_policy(tmp_path, capsys):
     assert main(["export", str(tmp_path / "lstm"), "--format", "qonnx", "-o", str(onnx_path)]) == 0
     bundle, _ = open_encoder(str(tmp_path / "lstm"))
     frame = load(demos)[0][30]
-    ctx = execute_onnx(ModelWrapper(str(onnx_path)), {"frame": frame_to_input(frame)})
+    graph = ModelWrapper(str(onnx_path))
+    ctx = execute_onnx(graph, {"frame": frame_to_input(frame)})
     gold = run_encoder(bundle, frame)
-    assert np.array_equal(ctx["features"][0], features(bundle, gold[bundle.layers[-1].name]))
+    got = host_features(graph, ctx[graph.graph.output[0].name])[0]     # the host tail, from the metadata
+    assert np.array_equal(got, features(bundle, gold[bundle.layers[-1].name]))
 
 
 # ------------------------------------------------------------------ metadata LeRobot's tools trust

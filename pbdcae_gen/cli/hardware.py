@@ -120,14 +120,15 @@ def cmd_export(args) -> None:
 
 def _export_qonnx(encoder, args) -> None:
     try:        # onnx and qonnx come with the `interop` extra, which `make install` installs
-        from ..vision.qonnx_export import write_qonnx   # lazy: an optional extra
+        from ..vision.qonnx_export import finn_folding, folding_path, write_qonnx   # lazy: an optional extra
     except ImportError as exc:
         raise PbdcaeError(f"--format qonnx needs onnx and qonnx ({exc.name} is missing): "
                           f"pip install 'pbdcae[interop]'") from None
     bundle, source = open_encoder(encoder)
-    out = write_qonnx(bundle, args.output, force=args.force)
-    print(f"wrote {out}: QONNX graph of {source} (BipolarQuant weights, MultiThreshold activations, "
-          f"host affine tail; docs/qonnx.md)")
+    planned = planner.plan_encoder(bundle)      # the default plan's parallelism, for FINN too
+    out = write_qonnx(bundle, args.output, force=args.force, folding=finn_folding(bundle, planned.plan))
+    print(f"wrote {out}: QONNX graph of {source} in FINN's streamlined form (host affine in the metadata), "
+          f"and {folding_path(out)}: the {planned.plan.board} plan's PE/SIMD for FINN; docs/qonnx.md")
 
 
 def _project_had_board_flow(path) -> bool:
