@@ -116,8 +116,9 @@ class _Graph:
         if layer.output == "integer":
             if layer.input == "uint8":
                 raise PbdcaeError(f"layer {n}: an integer output after pixel input has no QONNX form")
-            two = self.init(f"{n}_two", np.array(2.0, np.float32))
-            minus_n = self.init(f"{n}_minus_fan_in", np.array(-float(fan_in), np.float32))
+            # integer-annotated constants, so that datatype inference keeps the result an integer
+            two = self.init(f"{n}_two", np.array(2.0, np.float32), "UINT2")
+            minus_n = self.init(f"{n}_minus_fan_in", np.array(-float(fan_in), np.float32), _int_type(fan_in).name)
             doubled = self.node("Mul", [acc, two], f"{n}_doubled")
             self.dtypes[doubled] = _uint_type(2 * fan_in)
             out = self.node("Add", [doubled, minus_n], n)     # a = 2p - N, golden's integers
