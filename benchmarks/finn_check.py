@@ -185,8 +185,8 @@ def main() -> int:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [os.path.join(args.finn_src, "src"), os.path.join(args.qonnx_src, "src")]),
         FINN_BUILD_DIR=os.path.join(out, "finn_build"), FINN_ROOT=os.path.abspath(args.finn_src))
-    return subprocess.run([args.finn_python, os.path.abspath(__file__), "--stage", "finn", "--plans", *args.plans,
-                           *dirs], env=env).returncode
+    return subprocess.run([args.finn_python, os.path.abspath(__file__), "--stage", "finn", *dirs,
+                           "--plans", *args.plans], env=env).returncode
 
 
 if __name__ == "__main__":
