@@ -307,17 +307,16 @@ def test_loader_streams_and_caches_the_same_frames(tmp_path):
 
 
 def test_preprocessing_crops_the_centre_and_filters_like_pillow():
-    """to_model_input uses torch's antialiased bilinear; Pillow's BILINEAR is the reference filter.
-    Different code, so agreement is checked to a small average, not bit for bit."""
+    """to_model_input is the board's preprocessing: Pillow's BILINEAR of the centre crop, bit for bit
+    (tests/test_preprocess.py checks more sizes)."""
     rng = np.random.default_rng(7)
     raw = rng.integers(0, 256, size=(480, 640, 3), dtype=np.uint8)
     raw[:, :80] = 0                                  # columns the centre crop must drop
     raw[:, 560:] = 255
     ours = to_model_input(raw, 142, 142)
     pillow = np.asarray(Image.fromarray(raw[:, 80:560]).resize((142, 142), Image.BILINEAR))
-    diff = np.abs(ours.astype(int) - pillow)
     assert ours.shape == (142, 142, 3) and ours.dtype == np.uint8
-    assert diff.mean() < 0.2 and diff.max() <= 16
+    assert np.array_equal(ours, pillow)
     # BGR views (negative strides), read-only arrays and PIL images take the same path
     assert np.array_equal(to_model_input(np.ascontiguousarray(raw[:, :, ::-1]), 142, 142),
                           to_model_input(raw[:, :, ::-1], 142, 142))

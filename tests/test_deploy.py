@@ -1,6 +1,6 @@
 """`pbdcae-gen deploy` and the deploy folder's run_policy.py, on a PC: the whole loop from the
 folder with numpy, h5py and the C-sim module only (torch never imported); the checks on the
-bitstream's hardware handoff; the board-side numpy preprocessing against the PC's."""
+bitstream's hardware handoff; one preprocessing: training's, the PC's and the deploy folder's bytes."""
 from __future__ import annotations
 
 import json
@@ -15,12 +15,13 @@ import pytest
 
 from golden import read_bundle, run_encoder
 from pbdcae_gen.cli import main
+from pbdcae_gen.data.demofile import DemoFile
+from pbdcae_gen.data.loader import FrameDataset
 from pbdcae_gen.data.preprocess import to_model_input
 from pbdcae_gen.data.synthesize import synthesize
 from pbdcae_gen.hls import csim
 from pbdcae_board import params
 from pbdcae_board.fpga import FpgaEncoder, FpgaError
-from pbdcae_board.preprocess import Resizer
 from pbdcae_gen.runtime.cpu_encoder import available_paths
 from pbdcae_gen.runtime.policy import Policy
 
@@ -204,15 +205,54 @@ def test_deploy_bad_input(lab, tmp_path, case, needle):
     assert not (tmp_path / "d").exists()
 
 
-def test_board_preprocessing_matches_the_pcs_within_one_grey_level():
-    rng = np.random.default_rng(3)
-    for shape in ((480, 640, 3), (300, 200, 3), (97, 131, 3), (23, 21, 3)):
-        img = (np.cumsum(rng.integers(0, 40, shape), axis=1) % 256).astype(np.uint8)
-        a = Resizer(23, 21).to_input(img)
-        b = to_model_input(img, 23, 21)
-        assert a.shape == b.shape == (23, 21, 3) and a.dtype == np.uint8
-        d = np.abs(a.astype(int) - b.astype(int))
-        assert d.max() <= 1 and d.mean() < 0.3, (shape, d.max(), d.mean())
+# the deploy folder's own loop (its copy of pbdcae_board, built as run_policy.py builds it), recording
+# the input its encoder is given for each frame
+RECORD_INPUTS = """
+import sys
+import numpy as np
+import pbdcae_board
+from golden import LstmRuntime, read_bundle
+from pbdcae_board.encoders import make
+from pbdcae_board.loop import BoardPolicy
+assert pbdcae_board.__file__.startswith(sys.argv[1]), pbdcae_board.__file__
+bundle = read_bundle("bundle.pbb")
+golden, seen = make("golden", bundle), []
+policy = BoardPolicy.for_bundle(bundle, LstmRuntime.load("host/lstm.npz"),
+                                lambda x: (seen.append(np.array(x)), golden.integers(x))[1])
+for f in np.load(sys.argv[2]):
+    policy.step(f, np.zeros(policy.joints, np.float32), 0.0)
+np.save(sys.argv[3], np.stack(seen))
+"""
+
+
+def test_odd_frames_reach_the_encoder_as_the_same_bytes_in_training_the_pc_and_the_deploy_folder(lab, tmp_path):
+    """One preprocessing: frames of a size the model does not take (37x29 for its 23x21) become the
+    same encoder input bytes in training's loader (batched), the importers' entry, the PC's Policy
+    and the deploy folder's loop."""
+    odd = tmp_path / "odd.h5"
+    synthesize(str(odd), 3, seed=6, height=37, width=29, length=30, progress=False)
+    with DemoFile(str(odd)) as d:
+        raw = np.concatenate([d.frames(n) for n in d.names("train")])
+    loader = FrameDataset(str(odd), "train", 23, 21)
+    training = np.stack([t.numpy() for t in loader.__getitems__(list(range(len(loader))))])
+    assert training.shape == (len(raw), 23, 21, 3)
+    assert np.array_equal(training, np.stack([to_model_input(f, 23, 21) for f in raw]))
+
+    policy = Policy.from_run(str(lab / "lstm"), backend="golden")
+    encode, seen = policy.loop.encode, []
+    policy.loop.encode = lambda x: (seen.append(np.array(x)), encode(x))[1]
+    for f in raw:
+        policy.step(f, np.zeros(12, np.float32), 0.0)
+    assert np.array_equal(np.stack(seen), training)
+
+    rc, _, err = run("deploy", str(lab / "hls"), "-o", str(tmp_path / "dep"), "--no-bitstream", cwd=tmp_path)
+    assert rc == 0, err
+    np.save(tmp_path / "frames.npy", raw)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = subprocess.run([sys.executable, "-c", RECORD_INPUTS, str(tmp_path / "dep"), str(tmp_path / "frames.npy"),
+                        str(tmp_path / "board.npy")], cwd=tmp_path / "dep", capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    assert np.array_equal(np.load(tmp_path / "board.npy"), training)
 
 
 def _run_policy(dep, *args):

@@ -98,11 +98,6 @@ def test_a_kill_during_checkpointing_keeps_the_last_checkpoint(tiny_demos, tmp_p
     assert not [p for p in os.listdir(run) if p.startswith(".ckpt-")]
 
 
-def test_wrong_frame_size_is_refused(tiny_demos, tmp_path):
-    with pytest.raises(PbdcaeError, match="frames are 23x21, the model expects 19x17"):
-        train(_settings(tiny_demos, tmp_path / "r", preset="small"))
-
-
 def test_ddp_two_cpu_processes_with_gloo(tiny_demos, tmp_path):
     out = tmp_path / "ddp"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",

@@ -5,6 +5,8 @@ memory; each worker process opens the HDF5 file itself on first use (h5py handle
 and keeps one handle per episode's frames.  Frames are read one chunk (= one frame) at a time: h5py's
 fancy indexing (ds[[i, j, ...]]) on a chunked, compressed dataset is two orders of magnitude slower
 (~260 ms against ~1 ms for 32 frames at 142x142 in benchmarks/bench_data.py's setting).
+Frames of another size than the model's are brought to it by the board's preprocessing
+(pbdcae_board/preprocess.py), batched: the bytes a Policy gives the encoder for the same frame.
 """
 from __future__ import annotations
 
@@ -14,11 +16,14 @@ import h5py
 import numpy as np
 import torch
 
+from pbdcae_board.preprocess import Resizer
+
 from .demofile import DemoFile
 from ..common.errors import PbdcaeError
 
 
 RAM_CACHE_BYTES = 1 << 30      # a split whose frames fit in this many bytes is held in memory
+RESIZE_CHUNK = 64              # frames resized at once (bounds the resize's int32 temporaries)
 
 
 class FrameDataset(torch.utils.data.Dataset):
@@ -26,9 +31,7 @@ class FrameDataset(torch.utils.data.Dataset):
                  ram_cache_bytes: int = RAM_CACHE_BYTES):
         self.path = str(path)
         with DemoFile(self.path) as demos:
-            if (demos.height, demos.width) != (height, width):
-                raise PbdcaeError(f"{self.path}: frames are {demos.height}x{demos.width}, the model expects "
-                                  f"{height}x{width} (synthesize or import with `size` {height}x{width})")
+            self._resize = None if (demos.height, demos.width) == (height, width) else Resizer(height, width)
             self.names = demos.names(split)
             if not self.names:
                 raise PbdcaeError(f"{self.path}: no episodes in split {split!r}")
@@ -41,7 +44,7 @@ class FrameDataset(torch.utils.data.Dataset):
         # anything larger streams from disk
         self._ram = None
         if len(self.index) * height * width * 3 <= ram_cache_bytes:
-            frames = [ds[()] for ds in self._episode_frames()]
+            frames = [self._preprocess(ds[()]) for ds in self._episode_frames()]
             self._ram = np.stack([frames[e][t] for e, t in self.index])
             self._file.close()
             self._file, self._frames = None, None
@@ -69,18 +72,28 @@ class FrameDataset(torch.utils.data.Dataset):
             self._frames = [episodes[n]["frames"] for n in self.names]
         return self._frames
 
+    def _preprocess(self, frames: np.ndarray) -> np.ndarray:
+        """A stack of the file's frames -> the model's input size (as they are where the sizes agree)."""
+        if self._resize is None or not len(frames):
+            return frames
+        return np.concatenate([self._resize.batch(frames[i:i + RESIZE_CHUNK])
+                               for i in range(0, len(frames), RESIZE_CHUNK)])
+
     def __getitem__(self, i: int) -> torch.Tensor:
         if self._ram is not None:
             return torch.from_numpy(self._ram[i])
         e, t = self.index[i]
-        return torch.from_numpy(self._episode_frames()[e][t])
+        return torch.from_numpy(self._preprocess(self._episode_frames()[e][t][None])[0])
 
     def __getitems__(self, indices) -> list:
         if self._ram is not None:
             block = self._ram[np.asarray(indices, dtype=np.int64)]
             return [torch.from_numpy(f) for f in block]
         frames = self._episode_frames()
-        return [torch.from_numpy(frames[e][t]) for e, t in self.index[np.asarray(indices, dtype=np.int64)]]
+        block = [frames[e][t] for e, t in self.index[np.asarray(indices, dtype=np.int64)]]
+        if self._resize is not None and block:
+            block = self._preprocess(np.stack(block))
+        return [torch.from_numpy(f) for f in block]
 
 
 def evenly_spaced(rows: np.ndarray, max_frames: int) -> np.ndarray:

@@ -5,7 +5,8 @@
     joints, gripper = policy.step(frame, joints_now, gripper_now)
 
 frame: uint8 (H, W, 3) of any size, RGB (color="bgr" for BGR cameras, e.g. OpenCV);
-it is centre-cropped and resized to the encoder's input (data/preprocess.py).
+it is centre-cropped and resized to the encoder's input by the board's preprocessing
+(pbdcae_board/preprocess.py: the bytes training's loader and the board compute).
 Encoder backends (runtime/encoders.py, the one registry): torch, golden, cpu, csim, fpga (a policy
 folder whose project holds bitstream/pbdcae.bit and .hwh) and oracle (rollouts of `--encoder oracle`
 LSTMs).  The step is the board's loop (pbdcae_board/loop.py) with the PC's extras around it: input
@@ -22,12 +23,12 @@ import numpy as np
 from golden import write_bundle
 from golden.lstm import LstmRuntime
 from pbdcae_board.loop import BoardPolicy
+from pbdcae_board.preprocess import Resizer
 
 from ..artefacts import (FLOAT_PACK, FLOAT_PACK_ENCODER, POLICY_PACK, identify, open_encoder, open_lstm_run,
                          open_project)
 from ..common.atomic import staged_dir
 from ..common.errors import PbdcaeError
-from ..data.preprocess import to_model_input
 from ..robot import GRIPPER_NAME, JOINT_NAMES
 from .encoders import BACKENDS, feature_encoder
 
@@ -115,8 +116,7 @@ class Policy:
             raise PbdcaeError(f"color {color!r}: expected rgb or bgr")
         self.lstm, self.encode, (self.height, self.width) = lstm, encoder_fn, in_hw
         self.color, self.backend = color, backend
-        h, w = in_hw
-        self.loop = BoardPolicy(lstm, encoder_fn, lambda frame: to_model_input(frame, h, w, "policy frame"))
+        self.loop = BoardPolicy(lstm, encoder_fn, Resizer(*in_hw).to_input)     # step checks the frame first
         self.encoder_path = getattr(encoder_fn, "path", None)   # the CPU encoder's code path (cpu backend)
         self.nf = int(lstm.info["features"])
         # opt-in safety limit: a command moves each joint at most this far from its reading (degrees per
