@@ -236,7 +236,10 @@ def _backend(variant: str) -> str:
     return "torch" if variant == "fp" else "cpu"     # float encoders have no bit-exact CPU path
 
 
-_MJ_ROLL = _ROLL + " --world mujoco --seed 7"
+_MJ_ROLL = _ROLL + " --world mujoco --seed 7 --gripper-rule threshold"
+# the LSTM's gripper: without these, its command for a grasp whose moment varies from episode to
+# episode settles at the mean (0.44 with the oracle) and never closes in the closed loop
+_MJ_LSTM = " --event-weight 4 --gripper-weight 4 --binary-gripper"
 # the controls of the MuJoCo closed loop, each the PB policy shown something else (runtime/views.py),
 # and its camera's imperfections; mean_replay looks at nothing
 _MJ_VIEWS = {"constant_frame": "--view grey", "first_frame_only": "--view first", "noise8": "--frame-noise 8",
@@ -245,7 +248,9 @@ _MJ_VIEWS = {"constant_frame": "--view grey", "first_frame_only": "--view first"
 
 def _mujoco(variants, scale: dict) -> list[Step]:
     """The paper's recipe in the MuJoCo world: recordings with recoveries (the hand starts at
-    home), the encoder's reconstruction with a light motion head beside it, the LSTM reading every
+    home), the encoder's reconstruction with a light motion head beside it, trained on frames
+    shown as a camera might (--camera-augment: noise up to 8 grey levels, brightness x 0.8-1.2,
+    the reconstruction target clean), the LSTM reading every
     frame's features (no plan held from frame 0), the oracle on the cloth's hidden state, then the
     closed loop on 50 new scenes for each policy and control, and the open-loop test."""
     steps = [Step("data-mj", "data synth --world mujoco -o {d}/mj.h5 --episodes {mj_episodes} --val-every 3 "
@@ -253,15 +258,16 @@ def _mujoco(variants, scale: dict) -> list[Step]:
                              "--workers {workers} --quiet", "mj.h5")]
     for v in variants:
         steps.append(Step(f"dcae-{v}", _DCAE.format_map(_Keep(v=v)) + " --data {d}/mj.h5 -o {d}/runs/" + v
-                          + " --epochs {mj_dcae_epochs} --frames-per-epoch {mj_dcae_frames} --aux-weight {aux_weight}",
+                          + " --epochs {mj_dcae_epochs} --frames-per-epoch {mj_dcae_frames} --aux-weight {aux_weight}"
+                          " --camera-augment 8",
                           f"runs/{v}/model.pt", resumable=True))
         steps.append(Step(f"lstm-{v}", _LSTM + f" --encoder {{d}}/runs/{v} --data {{d}}/mj.h5 -o {{d}}/runs/{v}-lstm"
-                          " --epochs {mj_lstm_epochs} --batch-size {mj_lstm_batch}", f"runs/{v}-lstm/lstm.pt",
+                          " --epochs {mj_lstm_epochs} --batch-size {mj_lstm_batch}" + _MJ_LSTM, f"runs/{v}-lstm/lstm.pt",
                           resumable=True))
         steps.append(Step(f"rollout-{v}", _MJ_ROLL + f" --policy {{d}}/runs/{v}-lstm --backend {_backend(v)} "
                           f"-o {{d}}/rollouts/{v}", f"rollouts/{v}/rollouts.json"))
     steps.append(Step("lstm-oracle", _LSTM + " --encoder oracle --data {d}/mj.h5 -o {d}/runs/oracle-lstm"
-                      " --epochs {mj_lstm_epochs} --batch-size {mj_lstm_batch}", "runs/oracle-lstm/lstm.pt",
+                      " --epochs {mj_lstm_epochs} --batch-size {mj_lstm_batch}" + _MJ_LSTM, "runs/oracle-lstm/lstm.pt",
                       resumable=True))
     steps.append(Step("rollout-oracle", _MJ_ROLL + " --policy {d}/runs/oracle-lstm --backend oracle "
                       "-o {d}/rollouts/oracle", "rollouts/oracle/rollouts.json"))

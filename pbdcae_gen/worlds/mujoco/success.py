@@ -20,8 +20,9 @@ import numpy as np
 
 from ...synth.script import grasp_corner_index
 
-# A good physical fold leaves a soft crease roll: the scripted operator's folds measure 0.4-2.7 cm
-# corner and 1.5-2.8 cm mirror error on 25 cm towels; an unfolded towel 30+ cm and 12-15 cm.
+# A good physical fold leaves a soft crease roll: the scripted operator's folds of 150 scenes measure
+# 0.2-3.4 cm corner and 1.4-3.5 cm mirror error on 28-38 cm diagonals; an unfolded towel 29-37 cm and
+# 12-15 cm (docs/demonstrator.md).
 CORNER_TOL = 0.12
 MIRROR_TOL = 0.12
 CRITERION = (f"released, carried corner within {CORNER_TOL:.2f} x diagonal of the opposite corner, flap vertices "
