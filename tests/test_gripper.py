@@ -74,6 +74,8 @@ class _ScriptedLstm:
     def __init__(self, grips, nf=4):
         self.info = {"features": nf, "joints": NUM_JOINTS}     # as host/policy.json has them
         self.grips, self.t, self.nf = list(grips), 0, nf
+        # the matrices the loop sizes its BLAS threads by (pbdcae_board/loop.lstm_matrices): none here
+        self.cells, self.fc_w, self.proj = [], np.zeros((NUM_JOINTS + 1, nf), np.float32), None
 
     def reset(self):
         self.t = 0
