@@ -202,3 +202,12 @@ def test_world_options_refused_where_unused(tmp_path, capsys, argv, needle):
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_dagger_refuses_mujoco_recordings(tmp_path, capsys):
+    """DAgger's expert is the fold-line operator: MuJoCo recordings are refused, not relabelled."""
+    from pbdcae_gen.motion.dagger import operator_hand_start
+    path = tmp_path / "mj.h5"
+    synthesize(str(path), 1, 0, 23, 21, 40, progress=False, world="mujoco", hand_start="home")
+    with pytest.raises(PbdcaeError, match="world\\(s\\) mujoco: the expert is the fold-line"):
+        operator_hand_start(str(path))

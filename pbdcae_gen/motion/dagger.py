@@ -61,6 +61,10 @@ def operator_hand_start(data: str) -> str:
     as that operator, so visits and demonstrations teach one motion, not two first approaches."""
     with open_demos(data) as d:
         starts = {str(d.attrs(n).get("hand_start", "grasp")) for n in d.names()}
+        worlds = {str(d.attrs(n).get("world", "fold-line")) for n in d.names()}
+    if worlds != {"fold-line"}:
+        raise PbdcaeError(f"{data}: episodes of world(s) {', '.join(sorted(worlds))}: the expert is the fold-line "
+                          "world's operator and relabels fold-line scenes; expected fold-line recordings")
     if len(starts) != 1 or not starts <= set(HAND_STARTS):
         raise PbdcaeError(f"{data}: episodes' hand_start {sorted(starts)}: expected one of "
                           f"{', '.join(HAND_STARTS)}, the same in every episode (the expert is one operator)")
