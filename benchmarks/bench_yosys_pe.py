@@ -41,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from conftest import get_model                                   # noqa: E402  (the random paper-preset model)
 from pbdcae_gen.hls import resources as R                        # noqa: E402
 from pbdcae_gen.hls.boards import BOARDS                         # noqa: E402
-from pbdcae_gen.hls.kinds import mvau_shape                      # noqa: E402
+from pbdcae_gen.hls.kinds import Mvau, mvau_shape                # noqa: E402
 from pbdcae_gen.hls.plan import Fold, make_plan                  # noqa: E402
 from pbdcae_gen.vision.export import model_to_bundle             # noqa: E402
 
@@ -166,7 +166,7 @@ def yosys_luts(text: str, family: str, work: Path) -> tuple[int, int, float]:
 def model_unit(m) -> float:
     """The resource model's LUT of one PE's datapath (structural: lanes, accumulator, compare)."""
     shape = mvau_shape(m)
-    lanes = R.lanes_cost(shape).lut / m.fold.pe
+    lanes = R.lanes_cost(shape, Mvau.latency).lut / m.fold.pe
     return lanes + m.acc_bits + (m.acc_bits if not m.integer_output else m.out_bits)
 
 

@@ -69,7 +69,7 @@ def _small_mvau() -> R.MvauShape:
 
 
 def test_mvau_parts_are_the_counts_of_its_structure():
-    parts = R.mvau_cost(_small_mvau())
+    parts = R.mvau_cost(_small_mvau(), depth=kinds.Mvau.latency)
     c = {k: (v.lut, v.ff, v.bram18) for k, v in parts.items()}
     # lanes, per PE: XNOR 3 LUT (two lanes a LUT6) + one 6-lane chunk 3 LUT; registers: the
     # chunk count (3 bits), which is the popcount (no adder, so no cut and no sum register)
@@ -161,7 +161,7 @@ def test_window_parts():
     # 4 bits (3 LUT levels of 4:1 each bit: 12) and a 2:1 word mux of 2 bits (2), padding masks
     # 3 x 4; registers 9 taps x 4 + the 2-bit word; each line row 4 bits x 10 words dual-port
     # LUTRAM: 2 LUT a bit -> 8, and its 4-bit registered read, two rows
-    w = R.window_cost(6, 10, 4, 1, 2)
+    w = R.window_cost(6, 10, 4, 1, 2, depth=kinds.Window.latency)
     assert (w["window"].lut, w["window"].ff) == (12 + 2 + 12, 38)
     assert (w["line buffer"].lut, w["line buffer"].ff, w["line buffer"].bram18) == (16, 8, 0)
     # control: 6 x 10 x 18 words + 6 + 10 + 1 = 1097 iterations (11 bits: 11 + 3 LUT); r 3 bits,
@@ -169,14 +169,14 @@ def test_window_parts():
     # 2 valid bits; FSM 7 LUT 4 FF; two ports 4 LUT
     assert (w["control"].lut, w["control"].ff) == (14 + 4 + 5 + 6 + 3 + 3 + 2 + 2 + 7 + 4, 11 + 3 + 4 + 5 + 2 + 2 + 1 + 2 + 4)
     # whole taps: SIMD 12 = 3 taps a word, 3 words a pixel: a 3:1 mux per 12-bit word (12 LUT)
-    assert R.window_cost(6, 10, 4, 1, 12)["window"].lut == 12 + 12
+    assert R.window_cost(6, 10, 4, 1, 12, depth=kinds.Window.latency)["window"].lut == 12 + 12
 
 
 def test_pool_parts():
     # a 10 x 10 map, 4 output columns of 8 channels: row run 8 bits x 4 words dual-port (16 LUT,
     # 8 FF registered read); 3 LUT and 3 FF a channel; control: 100 iterations (7 bits: 7 + 3 LUT),
     # r and c 4 bits each (4 + 1 LUT), 2 valid bits, FSM, two ports
-    p = R.pool_cost(10, 10, 8)
+    p = R.pool_cost(10, 10, 8, depth=kinds.Pool.latency)
     assert (p["row runs"].lut, p["row runs"].ff, p["or"].lut, p["or"].ff) == (16, 8, 24, 24)
     assert (p["control"].lut, p["control"].ff) == (10 + 5 + 5 + 2 + 7 + 4, 7 + 4 + 4 + 2 + 4)
 
@@ -184,15 +184,15 @@ def test_pool_parts():
 def test_resize_parts_follow_the_landing_slots():
     # 256 -> 49 bits: gcd 1, 49 landing slots -> 3 LUT levels of 4:1 (64 >= 49), one load/shift
     # choice: (256 + 49) x 4 LUT, 305 FF
-    a = R.adapter_cost(256, 49, 305)
+    a = R.adapter_cost(256, 49, 305, depth=kinds.Resize.latency)
     assert (a["buffer"].lut, a["buffer"].ff) == (305 * 4, 305)
     # control: 305 iterations (9 bits: 9 + 3 LUT), the fill level over 305 slots (9 bits), 1 valid
     # bit, FSM, two ports
     assert (a["control"].lut, a["control"].ff) == (12 + 12 + 1 + 7 + 4, 9 + 9 + 1 + 4)
     # 64 -> 32: OutBits divides InBits, no shifter: one LUT a bit
-    assert R.adapter_cost(64, 32, 3)["buffer"].lut == 96
+    assert R.adapter_cost(64, 32, 3, depth=kinds.Resize.latency)["buffer"].lut == 96
     # 256 -> 448: gcd 64, 7 slots -> 2 levels
-    assert R.adapter_cost(256, 448, 9)["buffer"].lut == 704 * 3
+    assert R.adapter_cost(256, 448, 9, depth=kinds.Resize.latency)["buffer"].lut == 704 * 3
 
 
 def test_fifo_cost_is_srl32_per_bit_and_block_ram_past_32():

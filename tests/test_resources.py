@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st
 
 from pbdcae_gen.hls import calibration, resources as R
 from pbdcae_gen.hls.plan import Fold, make_plan
-from pbdcae_gen.hls.kinds import plan_cost
+from pbdcae_gen.hls.kinds import Mvau, plan_cost
 from pbdcae_gen.vision.export import model_to_bundle
 
 from conftest import get_model
@@ -37,7 +37,7 @@ def _shape(pe, simd, mw=1152, mh=256, lane_bits=1):
 
 
 def _datapath(m):
-    parts = R.mvau_cost(m)
+    parts = R.mvau_cost(m, depth=Mvau.latency)
     return parts["lanes"] + parts["accumulators"] + parts["thresholds"]
 
 

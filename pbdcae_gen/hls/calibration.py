@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 from . import resources as R
+from .kinds import Mvau, Pool, Resize, Window
 
 # What BNN-PYNQ's published totals hold besides their HLS kernel, as one constant fitted on the two
 # designs (fits()["ff"]["shell"]: the mean of published - structural FF, (13,263 + 13,399) / 2): its
@@ -72,7 +73,7 @@ class Published:
                 mw = 9 * cin
                 shape = R.MvauShape(mw, cout, pe, simd, lb, _acc_bits(mw, lb), thr, limb_bits=simd,
                                     rom_impl=self.memory, vectors=(h - 2) * (w - 2))    # no padding: (H-2)^2 outputs
-                put(f"L{i} window", R.window_cost(h, w, cin, lb, simd, self.memory))
+                put(f"L{i} window", R.window_cost(h, w, cin, lb, simd, self.memory, depth=Window.latency))
                 processes += 2
             else:
                 _, mw, mh, pe, simd, thr = lay
@@ -80,11 +81,11 @@ class Published:
                                     out_bits=1 if thr else 16, limb_bits=simd,   # finn-hlslib: ap_uint<SIMD> words
                                     rom_impl=self.memory)
                 processes += 1
-            put(f"L{i} mvau", R.mvau_cost(shape))
+            put(f"L{i} mvau", R.mvau_cost(shape, depth=Mvau.latency))
         for i, (rows, cols, out_cols, ch) in enumerate(self.pools):
-            put(f"pool{i}", R.pool_cost(rows, cols, ch, out_cols=out_cols))
+            put(f"pool{i}", R.pool_cost(rows, cols, ch, out_cols=out_cols, depth=Pool.latency))
         for i, (a, b, words) in enumerate(self.converters):
-            put(f"converter{i}", R.adapter_cost(a, b, words + words * a // b))
+            put(f"converter{i}", R.adapter_cost(a, b, words + words * a // b, depth=Resize.latency))
         for i, (bits, depth) in enumerate(self.streams):
             out[f"stream{i}"] = R.fifo_cost(depth, bits, R.SRL_MAX_DEPTH)
         # Mem2Stream / Stream2Mem: a 64-bit word through a loop each, over the one m_axi bundle

@@ -5,13 +5,18 @@ Each kind (read_pixels, window, mvau, pool, resize, write_features) owns
   * trips(layer): its loop's trip count per frame (II = 1, stalls ignored);
   * schedule(layer): the iterations that read and write a stream word (hls/schedule.py holds
     the transcriptions of the kernel loops; tests/test_dataflow.py checks them against the C-sim);
-  * latency: the pipeline depth the cycle model assumes for its loop (issue to write commit), and
-    depth(layer): that depth for one layer (an mvau's grows with its weight memory's read latency);
+  * latency: the pipeline depth the cycle model assumes for its loop (issue to write commit; an
+    assumption until csynth reports the loops' depths) and the resource model counts its
+    pipeline registers at, and depth(layer): that depth for one layer (an mvau's grows with its
+    weight memory's read latency);
   * cost(layer): its resource estimate, part by part, counted from the kernel's structure
     (hls/resources.py holds the primitives), before calibration;
   * view(layer): the numbers its stage function needs (memory choices and notes, the headers
-    included before it: `includes`), and
+    included before it: `includes`), ports(layer): its stream ports besides in and out, and
     template: the file with its kernel call (hw/hls_templates/stages/<kind>.cpp.j2);
+  * widths(stage): the ap_uint widths its kernel declares (the project's AP_INT_MAX_W);
+  * numbers(plan, stage): the plan object a stage of this kind instantiates, and in_layer:
+    whether its cost counts toward its bundle layer's (the AXI adapters' does not);
   * config(layer): the members it reads from its layer's struct in src/config.h (a layer's
     struct is the members of its stages' kinds, in order);
   * stage(layer): the stage it adds to the dataflow region (function name, stream word widths,
@@ -55,16 +60,24 @@ def _memory_note(impl: str, width: int, depth: int, ports: int) -> str:
 
 class StageKind:
     kind = ""
-
-    @property
-    def latency(self) -> int:
-        """The loop's pipeline depth (resources.PIPELINE_DEPTH: the cycle model's assumption, and
-        the depth the resource model counts pipeline registers at)."""
-        return R.PIPELINE_DEPTH[self.kind]
+    latency: int           # the loop's pipeline depth (issue to write commit), assumed: see above
+    in_layer = True        # its cost is part of its bundle layer's (PlanCost.layer)
 
     @property
     def template(self) -> str:
         return f"stages/{self.kind}.cpp.j2"
+
+    def numbers(self, plan, s):
+        """The plan's object whose numbers stage `s` instantiates: a conv/dense layer's MatrixLayer."""
+        return plan.matrix(s.layer)
+
+    def widths(self, s) -> list[int]:
+        """The ap_uint widths the stage's kernel declares: its stream words."""
+        return [s.in_bits, s.out_bits]
+
+    def ports(self, layer) -> tuple[list[dict], bool]:
+        """(stream ports besides in and out: {bits, param, arg}, whether it takes the load mode)."""
+        return [], False
 
     def trips(self, layer) -> int:
         return self.schedule(layer).trips
@@ -104,6 +117,11 @@ class ReadPixels(StageKind):
     """axis_to_pixels: one 24-bit pixel word out every iteration, an AXI beat of beat_pixels in
     every beat_pixels-th (`layer` is the plan's PixelInput)."""
     kind = "read_pixels"
+    latency = 2
+    in_layer = False
+
+    def numbers(self, plan, s):
+        return plan.pixel_input()
 
     def trips(self, p) -> int:
         h, w, _ = p.layer.in_shape
@@ -130,6 +148,7 @@ class ReadPixels(StageKind):
 class Window(StageKind):
     """sliding_window_3x3: (Rows+1) x (Cols+1) positions; an emitting one takes 9*C/SIMD iterations."""
     kind = "window"
+    latency = 3
 
     def trips(self, m) -> int:
         rows, cols, _ = m.layer.in_shape
@@ -146,7 +165,7 @@ class Window(StageKind):
 
     def cost(self, m):
         rows, cols, cin = m.layer.in_shape
-        return R.window_cost(rows, cols, cin, m.lane_bits, m.fold.simd, self._line(m)[2])
+        return R.window_cost(rows, cols, cin, m.lane_bits, m.fold.simd, self._line(m)[2], depth=self.latency)
 
     def view(self, m):
         width, depth, impl = self._line(m)
@@ -169,6 +188,7 @@ class Mvau(StageKind):
     the loop takes as long as the HP port needs for the frame's words when that is longer
     (the board's DDR estimate, boards.py); `stretch` is that ratio, which the cycle model applies."""
     kind = "mvau"
+    latency = 6            # its stages: resources.MVAU_NON_TREE_STAGES
 
     def trips(self, m) -> int:
         return max(m.num_vectors * m.nf * m.sf, m.ddr_cycles())
@@ -185,7 +205,7 @@ class Mvau(StageKind):
         return self.latency + m.rom_extra_cycles
 
     def cost(self, m):
-        parts = R.mvau_cost(mvau_shape(m))
+        parts = R.mvau_cost(mvau_shape(m), depth=self.latency)
         if m.rom_impl == "bram" and m.rom_latency >= 3:
             # latency 3: beyond the blocks' own output registers, one fabric register of each PE's
             # word after its cascade's output mux
@@ -226,6 +246,16 @@ class Mvau(StageKind):
                 "word_bits": m.weight_word_bits, "weight_stream_bits": m.weight_stream_bits,
                 "weight_fifo": m.weight_fifo_depth() if m.streamed else 2}
 
+    def ports(self, m):
+        # weights not in a ROM come from read_params as a stream, the thresholds too where they are
+        # loaded; the load protocol's mode where the layer loads anything
+        if m.storage == "rom":
+            return [], False
+        streams = [{"bits": m.weight_stream_bits, "param": "weights_in", "arg": f"{m.name}_weights"}]
+        if m.thresholds_loaded:
+            streams.append({"bits": m.threshold_word_bits, "param": "thresholds_in", "arg": f"{m.name}_thresholds"})
+        return streams, m.storage != "ddr" or m.thresholds_loaded
+
     def config(self, m):
         members = [("MatrixW", m.matrix_w, "lanes per input vector" + (" (9 x IFMChannels)" if m.is_conv else "")),
                    ("MatrixH", m.matrix_h, "output channels"), ("SIMD", m.fold.simd, "lanes per cycle"),
@@ -256,6 +286,10 @@ class Mvau(StageKind):
 class Pool(StageKind):
     """maxpool_3x3s2: one input pixel per iteration."""
     kind = "pool"
+    latency = 3
+
+    def numbers(self, plan, s):
+        return plan.pool_layer(s.layer)
 
     def trips(self, p) -> int:
         h, w, _ = p.layer.in_shape
@@ -271,7 +305,7 @@ class Pool(StageKind):
 
     def cost(self, p):
         rows, cols, c = p.layer.in_shape
-        return R.pool_cost(rows, cols, c, self._row(p)[2])
+        return R.pool_cost(rows, cols, c, self._row(p)[2], depth=self.latency)
 
     def view(self, p):
         width, depth, impl = self._row(p)
@@ -296,15 +330,19 @@ class Pool(StageKind):
 class Resize(StageKind):
     """resize_words: one operation an iteration, InWords reads and SF writes."""
     kind = "resize"
+    latency = 2
 
     def trips(self, m) -> int:
         return m.in_words + m.sf
+
+    def widths(self, s) -> list[int]:
+        return super().widths(s) + [s.in_bits + s.out_bits]          # its buffer
 
     def schedule(self, m):
         return S.resize(m.in_words, m.in_word_bits, m.fold.simd * m.lane_bits)
 
     def cost(self, m):
-        return R.adapter_cost(m.in_word_bits, m.fold.simd * m.lane_bits, self.trips(m))
+        return R.adapter_cost(m.in_word_bits, m.fold.simd * m.lane_bits, self.trips(m), depth=self.latency)
 
     def config(self, m):
         return [("InWordBits", m.in_word_bits, "incoming stream word (resize_words)"),
@@ -318,6 +356,8 @@ class Resize(StageKind):
 class WriteFeatures(StageKind):
     """integers_to_axis: reads the feature word once, writes a beat every iteration."""
     kind = "write_features"
+    latency = 2
+    in_layer = False
 
     def trips(self, m) -> int:
         return m.matrix_h
@@ -395,7 +435,7 @@ class PlanCost:
         """Every stage of one bundle layer (a conv's window and mvau; a dense layer's resize and mvau)."""
         out = R.Cost()
         for s in self.stages:
-            if s.layer == name and s.kind in ("window", "resize", "mvau", "pool"):
+            if s.layer == name and s.kind in KINDS and KINDS[s.kind].in_layer:
                 out = out + s.total
         return out
 

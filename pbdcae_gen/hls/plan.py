@@ -352,12 +352,15 @@ class HardwarePlan:
         return next(m for m in self.matrices if m.name == name)
 
     def layer_of(self, s: "Stage"):
-        """The MatrixLayer or PoolLayer whose numbers a stage instantiates (hls/kinds.py asks it)."""
-        if s.kind == "pool":
-            return PoolLayer(self.bundle.layer(s.layer))
-        if s.kind == "read_pixels":
-            return PixelInput(self.bundle.layers[0], self.beat_pixels)
-        return self.matrix(s.layer)
+        """The MatrixLayer, PoolLayer or PixelInput whose numbers a stage instantiates (its kind says
+        which: hls/kinds.py numbers)."""
+        return KINDS[s.kind].numbers(self, s)
+
+    def pool_layer(self, name: str) -> "PoolLayer":
+        return PoolLayer(self.bundle.layer(name))
+
+    def pixel_input(self) -> "PixelInput":
+        return PixelInput(self.bundle.layers[0], self.beat_pixels)
 
     def dma_slack(self, period: float) -> float:
         """The share of a frame period in which the input DMA has no beat to deliver."""
@@ -414,8 +417,7 @@ class HardwarePlan:
     @property
     def ap_int_max_w(self) -> int:
         """AP_INT_MAX_W for both compilers: the widest ap_uint the project uses (at least ap_int's 1024)."""
-        widths = [s.in_bits for s in self.stages] + [s.out_bits for s in self.stages]
-        widths += [s.in_bits + s.out_bits for s in self.stages if s.kind == "resize"]   # its buffer
+        widths = [b for s in self.stages for b in KINDS[s.kind].widths(s)]    # streams, a resize's buffer
         widths += [m.limb_bits * m.limbs for m in self.matrices]
         # the gearbox of a packed weight stream (weight_storage.h Gearbox<64, PE * SIMD>)
         widths += [PARAM_BEAT_BITS + m.weight_word_bits for m in self.param_layers]

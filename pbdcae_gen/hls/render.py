@@ -91,20 +91,11 @@ def stage_views(plan: HardwarePlan) -> list[dict]:
         depth = plan.fifo_depths.get(v["out_stream"], DEFAULT_DEPTH)
         v["depth"], v["fifo_impl"] = depth, fifo_storage(depth)   # the FIFO's own BIND_STORAGE impl
         v["cfg"] = f"{s.layer}_cfg"
-        v.update(KINDS[s.kind].view(plan.layer_of(s)))     # the numbers its stages/<kind>.cpp.j2 places
+        kind, layer = KINDS[s.kind], plan.layer_of(s)
+        v.update(kind.view(layer))                # the numbers its stages/<kind>.cpp.j2 places
         v.setdefault("includes", [])
-        # the stage's ports besides in/out, as data (stage_ports.j2 writes them): a non-ROM mvau
-        # takes its weight stream from read_params, its threshold stream if those are loaded,
-        # and the load protocol's mode where it loads anything
-        v["stream_ports"], v["mode_port"] = [], False
-        storage = v.get("storage", "rom")
-        if s.kind == "mvau" and storage != "rom":
-            v["stream_ports"].append({"bits": v["weight_stream_bits"], "param": "weights_in",
-                                      "arg": f"{s.layer}_weights"})
-            if v["thresholds_loaded"]:
-                v["stream_ports"].append({"bits": v["threshold_bits"], "param": "thresholds_in",
-                                          "arg": f"{s.layer}_thresholds"})
-            v["mode_port"] = storage != "ddr" or v["thresholds_loaded"]
+        # the stage's ports besides in/out, as data (stage_ports.j2 writes them)
+        v["stream_ports"], v["mode_port"] = kind.ports(layer)
         views.append(v)
     return views
 

@@ -3,7 +3,7 @@
 Analytical, from the structure of the kernels in hw/hls_templates on a LUT6 fabric
 (7-series and UltraScale+ alike); every constant below says what it counts.  Besides the
 datapath it counts what Vitis HLS builds around it from the code (issue 26, second pass): the
-pipeline registers of each II=1 loop at the depth the cycle model assumes (PIPELINE_DEPTH), the
+pipeline registers of each II=1 loop at the depth the cycle model assumes (hls/kinds.py), the
 registered read port of every LUTRAM, each process's loop counters, valid bits, FSM and stream
 handshakes (loop_control), and the top's s_axilite register file and AXI4-Stream register slices
 (top_cost).  CALIBRATION (a LUT factor; FF at 1.0, the published designs' block-design FF a
@@ -39,10 +39,8 @@ PARAM_BEAT_BITS = 64               # the parameter image's m_axi word (weight_st
 # --- control (loop_control, top_cost) ---------------------------------------------------
 MUX_INPUTS_PER_LUT = 4             # a LUT6 is a 4:1 mux (F7/F8 muxes extend it for free)
 LUT_INPUTS = 6                     # a LUT6 compares 6 bits against a constant
-# The II=1 loop's pipeline depth per kind, issue to write commit: what the cycle model assumes
-# (kinds.StageKind.latency reads it here) and what the pipeline registers below are counted at.
-# An assumption until csynth reports the loops' depths.
-PIPELINE_DEPTH = {"read_pixels": 2, "window": 3, "mvau": 6, "pool": 3, "resize": 2, "write_features": 2}
+# The II=1 loops' pipeline depths are the stage kinds' facts (hls/kinds.py: latency); the kernel
+# counts below take theirs as `depth`.
 # mvau's stages at depth 6 (mvau.h): 0 input word and ROM address, 1 weight word out of memory,
 # XNOR and chunk counts, then the popcount tree, then the accumulate, then the activation and
 # the write.  So the tree has depth - MVAU_NON_TREE_STAGES stages of its own.
@@ -393,14 +391,14 @@ def unpacker_cost(word_bits: int) -> Cost:
     return gearbox_cost(PARAM_BEAT_BITS, word_bits) + counter_cost(gearbox_fill_bits(PARAM_BEAT_BITS, word_bits))
 
 
-def lanes_cost(m: MvauShape) -> Cost:
+def lanes_cost(m: MvauShape, depth: int) -> Cost:
     """The PE dot products of one cycle.  Binary: XNOR (two lanes a LUT), then the popcount tree.
-    Registers where the II=1 pipeline of PIPELINE_DEPTH['mvau'] stages cuts it (stage 1 ends with
+    Registers where the II=1 pipeline of `depth` stages cuts it (stage 1 ends with
     the chunk counts; the tree's adder levels are spread evenly over the depth -
     MVAU_NON_TREE_STAGES stages left to it, tree_cuts; its sum, value_bits(SIMD), is registered
     into the accumulate stage).  Pixels: the +-pixel adder tree, one register cut halfway."""
     if m.lane_bits == 1:
-        stages = PIPELINE_DEPTH["mvau"] - MVAU_NON_TREE_STAGES
+        stages = depth - MVAU_NON_TREE_STAGES
         t = popcount_tree(m.simd, tree_cuts(popcount_tree(m.simd)["levels"], stages))
         xnor = math.ceil(m.simd / XNOR_LANES_PER_LUT)
         ff = t["chunk_bits"] + t["cut_bits"] + (value_bits(m.simd) if t["adders"] else 0)
@@ -408,9 +406,10 @@ def lanes_cost(m: MvauShape) -> Cost:
     return Cost(lut=m.pe * pixel_tree_luts(m.simd), ff=m.pe * (PIXEL_BITS + 2) * math.ceil(m.simd / 2))
 
 
-def mvau_cost(m: MvauShape) -> dict[str, Cost]:
-    """The parts of one mvau<Cfg> instance, counted from mvau.h, activations.h and weight_storage.h."""
-    parts = {"lanes": lanes_cost(m)}
+def mvau_cost(m: MvauShape, *, depth: int) -> dict[str, Cost]:
+    """The parts of one mvau<Cfg> instance, counted from mvau.h, activations.h and weight_storage.h,
+    its loop pipelined `depth` stages deep."""
+    parts = {"lanes": lanes_cost(m, depth)}
     # acc[pe] = (sf == 0) ? partial : acc + partial: an adder whose operand is zeroed (folded into
     # the adder's LUTs) and its register
     parts["accumulators"] = Cost(lut=m.pe * m.acc_bits, ff=m.pe * m.acc_bits)
@@ -439,7 +438,6 @@ def mvau_cost(m: MvauShape) -> dict[str, Cost]:
     # (the memory's read latency), and what the last stages use of the iteration travels with it
     # through every stage: nf (the threshold address), sf == 0 (accumulate or restart), sf == SF-1
     # (activate) and nf == NF-1 (write)
-    depth = PIPELINE_DEPTH["mvau"]
     carried = (value_bits(m.nf - 1) if m.nf > 1 else 0) + 3
     parts["pipeline"] = Cost(ff=in_bits + carried * (depth - 1))
     # the loop: i, and sf, nf, tile where they count (a constant-zero index is folded away);
@@ -455,7 +453,7 @@ def index_bits(n: int) -> int:
 
 
 def window_cost(rows: int, cols: int, channels: int, lane_bits: int, simd: int,
-                impl: str | None = None) -> dict[str, Cost]:
+                impl: str | None = None, *, depth: int) -> dict[str, Cost]:
     """sliding_window_3x3: two line-buffer rows (Cols pixel words each, read and written every
     cycle), the 3x3 register window, the padding masks of the new column (top, mid, bot), and
     the mux that picks the emitted word: a 9:1 tap mux then a WordsPerTap:1 word mux when a
@@ -475,11 +473,11 @@ def window_cost(rows: int, cols: int, channels: int, lane_bits: int, simd: int,
     trips = rows * cols * words_per_pixel + rows + cols + 1
     return {"line buffer": memory_cost(pixel, cols, impl, ports=2).scaled(2),
             "window": Cost(lut=pick + 3 * pixel, ff=9 * pixel + word),
-            "control": loop_control(trips, counters, PIPELINE_DEPTH["window"])}
+            "control": loop_control(trips, counters, depth)}
 
 
 def pool_cost(rows: int, cols: int, channels: int, impl: str | None = None,
-              out_cols: int | None = None) -> dict[str, Cost]:
+              out_cols: int | None = None, *, depth: int) -> dict[str, Cost]:
     """maxpool_3x3s2 on bits of a Rows x Cols map: per channel one LUT each for the output OR
     (row run | col run | v), the row run's next value and the column run's next value; registers
     for the column run, the input and the output word; the row run a dual-port memory of OutCols
@@ -487,7 +485,7 @@ def pool_cost(rows: int, cols: int, channels: int, impl: str | None = None,
     out_cols = out_cols or (cols - 3) // 2 + 1
     return {"row runs": memory_cost(channels, out_cols, impl, ports=2),
             "or": Cost(lut=3 * channels, ff=3 * channels),
-            "control": loop_control(rows * cols, (value_bits(rows), value_bits(cols)), PIPELINE_DEPTH["pool"])}
+            "control": loop_control(rows * cols, (value_bits(rows), value_bits(cols)), depth)}
 
 
 def resize_positions(in_bits: int, out_bits: int) -> int:
@@ -495,14 +493,14 @@ def resize_positions(in_bits: int, out_bits: int) -> int:
     return out_bits // math.gcd(in_bits, out_bits)
 
 
-def adapter_cost(in_bits: int, out_bits: int, trips: int) -> dict[str, Cost]:
+def adapter_cost(in_bits: int, out_bits: int, trips: int, *, depth: int) -> dict[str, Cost]:
     """resize_words (and the AXI adapters, as the 1:1 case): an InBits + OutBits register; each bit
     is kept, shifted down by OutBits on a write, or loaded from the incoming word (a 2:1 choice,
     one LUT) through a shifter over the word's landing slots, log4(slots) LUT levels (none when
     OutBits divides InBits).  Its loop: `trips` iterations (InWords + OutWords), the fill level
     (value_bits(InSlots + OutSlots)) its index."""
     return {"buffer": gearbox_cost(in_bits, out_bits),
-            "control": loop_control(trips, (gearbox_fill_bits(in_bits, out_bits),), PIPELINE_DEPTH["resize"])}
+            "control": loop_control(trips, (gearbox_fill_bits(in_bits, out_bits),), depth)}
 
 
 def fifo_cost(depth: int, bits: int, srl_max_depth: int) -> Cost:
