@@ -15,8 +15,9 @@ on its path (`--stage finn`): FINN's build steps one after another as build_data
 them, and after each one that FINN executes in Python, the model's output on every frame
 against golden's.  The steps after step_specialize_layers execute only with Vitis (cppsim or
 rtlsim), so they are run but not executed.  A missing `pyverilator` (FINN main's HW layers
-import it at module level; no step run here calls it) is replaced by an empty module, and
-the output says so.
+import it at module level), `torchvision` or `brevitas_examples` (finn.util.test, which FINN's
+builder imports) is replaced by an empty module, and the output says so: no step run here
+calls them.
 """
 from __future__ import annotations
 
@@ -78,13 +79,37 @@ def prepare(presets: list[str], n_frames: int, out: str) -> list[str]:
 
 
 # ------------------------------------------------------------------ half two: under FINN's Python
-def _stand_in_pyverilator() -> str | None:
-    try:
-        importlib.import_module("pyverilator")
-        return None
-    except ImportError:
-        sys.modules["pyverilator"] = types.ModuleType("pyverilator")
-        return "pyverilator missing: an empty stand-in module (no step run here simulates RTL)"
+# imported at module level by FINN, called by no step run here: pyverilator (main's HW layers; its
+# fork is unpublished), torchvision and brevitas_examples (finn.util.test, which the builder imports
+# for its verification helpers, unused with verify_steps=[])
+STAND_INS = {"pyverilator": ["pyverilator.util", "pyverilator.util.axi_utils"],
+             "torchvision": ["torchvision.transforms", "torchvision.transforms.functional"],
+             "brevitas_examples": []}
+
+
+class _StandIn(types.ModuleType):
+    """An empty module whose every attribute is another empty module (nothing here calls them)."""
+    def __getattr__(self, attr):
+        if attr.startswith("__"):
+            raise AttributeError(attr)
+        sub = _StandIn(f"{self.__name__}.{attr}")
+        setattr(self, attr, sub)
+        return sub
+
+
+def _stand_ins() -> list[str]:
+    notes = []
+    for top, subs in STAND_INS.items():
+        try:
+            importlib.import_module(top)
+        except ImportError:
+            for name in [top, *subs]:
+                sys.modules[name] = _StandIn(name)
+            for name in subs:
+                parent, _, leaf = name.rpartition(".")
+                setattr(sys.modules[parent], leaf, sys.modules[name])
+            notes.append(f"{top} missing: an empty stand-in module (imported by FINN, called by no step run here)")
+    return notes
 
 
 def _equal_to_golden(model, data) -> str:
@@ -105,9 +130,9 @@ def _ops(model) -> str:
 
 
 def _config(d: str, label: str):
-    from finn.builder.build_dataflow_config import DataflowBuildConfig
+    from finn.builder.build_dataflow_config import DataflowBuildConfig, DataflowOutputType
     return DataflowBuildConfig(output_dir=os.path.join(d, f"finn_{label}"), synth_clk_period_ns=10.0,
-                               generate_outputs=[], fpga_part=FPGA_PART, verify_steps=[],
+                               generate_outputs=[DataflowOutputType.ESTIMATE_REPORTS], fpga_part=FPGA_PART, verify_steps=[],
                                folding_config_file=os.path.join(d, f"folding_config_{label}.json"))
 
 
@@ -150,8 +175,7 @@ def estimates(d: str, label: str) -> list[str]:
 
 
 def finn_stage(dirs: list[str], labels: list[str]) -> None:
-    note = _stand_in_pyverilator()
-    if note:
+    for note in _stand_ins():
         print(note)
     for d in dirs:
         for label in labels:

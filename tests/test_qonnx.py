@@ -18,7 +18,7 @@ from qonnx.transformation.infer_datatypes import InferDataTypes
 from qonnx.util.basic import get_by_name
 from qonnx.util.cleanup import cleanup_model
 
-from golden.bundle import CONV
+from golden.bundle import CONV, POOL
 from golden.encoder import features, run_encoder
 from pbdcae_gen.cli import main
 from pbdcae_gen.hls.plan import popcount_threshold
@@ -180,7 +180,8 @@ def test_refusals(tmp_path, capsys):
 
 def test_folding_config_beside_the_export(tmp_path):
     """export writes the default plan's PE/SIMD as FINN's folding_config.json beside the graph:
-    one MVAU entry per matrix layer and one window entry per convolution."""
+    one MVAU entry per matrix layer and one window entry per convolution, numbered as FINN
+    numbers its windows (convolutions' and pools' together, in layer order)."""
     ckpt, out = tmp_path / "m.pt", tmp_path / "enc.onnx"
     assert main(["init", "--preset", "tiny", "-o", str(ckpt)]) == 0
     assert main(["export", str(ckpt), "--format", "qonnx", "-o", str(out)]) == 0
@@ -188,5 +189,6 @@ def test_folding_config_beside_the_export(tmp_path):
     plan = plan_encoder(model_to_bundle(load_checkpoint(str(ckpt))[0])).plan
     for i, m in enumerate(plan.matrices):
         assert config[f"MVAU_hls_{i}"] == {"PE": m.fold.pe, "SIMD": m.fold.simd}
-    assert sum(k.startswith("ConvolutionInputGenerator_rtl_") for k in config) == \
-        sum(m.layer.kind == CONV for m in plan.matrices)
+    windowed = [l for l in model_to_bundle(load_checkpoint(str(ckpt))[0]).layers if l.kind in (CONV, POOL)]
+    assert sorted(k for k in config if k.startswith("ConvolutionInputGenerator_rtl_")) == \
+        sorted(f"ConvolutionInputGenerator_rtl_{j}" for j, l in enumerate(windowed) if l.kind == CONV)

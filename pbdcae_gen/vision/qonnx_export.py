@@ -205,11 +205,13 @@ def finn_folding(bundle: Bundle, plan) -> dict:
 
     Keys are the node names FINN gives this graph after step_specialize_layers: matrix layers
     in order as MVAU_hls_<i> (FINN's RTL MVAU takes neither XNOR nor bipolar weights), each
-    convolution's window as ConvolutionInputGenerator_rtl_<j>.  A window streams SIMD channels
-    of one tap a cycle, or with parallel_window the whole 3x3 window: an MVAU taking more than
-    one tap's channels a cycle gets the latter (FINN's SWG has no form in between)."""
+    convolution's window as ConvolutionInputGenerator_rtl_<j>, where j counts the windows of
+    convolutions and pools together in layer order (FINN's InferPool gives every pool a window
+    of its own, left at FINN's defaults here).  A window streams SIMD channels of one tap a
+    cycle, or with parallel_window the whole 3x3 window: an MVAU taking more than one tap's
+    channels a cycle gets the latter (FINN's SWG has no form in between)."""
     config: dict = {"Defaults": {}}
-    convs = 0
+    windows = {l.name: j for j, l in enumerate(l for l in bundle.layers if l.kind in (CONV, POOL))}
     for i, m in enumerate(plan.matrices):
         config[f"MVAU_hls_{i}"] = {"PE": m.fold.pe, "SIMD": m.fold.simd}
         if m.layer.kind == CONV:
@@ -217,8 +219,7 @@ def finn_folding(bundle: Bundle, plan) -> dict:
             window = {"SIMD": min(m.fold.simd, cin)}
             if m.fold.simd > cin:
                 window["parallel_window"] = 1
-            config[f"ConvolutionInputGenerator_rtl_{convs}"] = window
-            convs += 1
+            config[f"ConvolutionInputGenerator_rtl_{windows[m.layer.name]}"] = window
     return config
 
 
