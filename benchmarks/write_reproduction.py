@@ -45,7 +45,7 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores, CPU only (no GPU lent to this session)"
+    return f"{cpu}, {os.cpu_count()} cores, CPU only (no GPU)"
 
 
 def main():

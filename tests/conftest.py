@@ -1,4 +1,4 @@
-"""Shared fixtures: random models, bundles and generated/compiled projects, cached per session."""
+"""Shared fixtures: random models, bundles and generated/compiled projects, cached per test run."""
 from __future__ import annotations
 
 import os

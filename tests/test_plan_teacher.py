@@ -1,4 +1,4 @@
-"""Issue 21, session 8: the plan-conditioned LSTM's options -- the plan in task space (--plan-space), joints
+"""The plan-conditioned LSTM's options -- the plan in task space (--plan-space), joints
 measured from the plan's grasp pose (--relative-joints) and the miss-aware teacher (--teacher-misses):
 their definitions, torch against golden, training end to end and the one-line refusals."""
 from __future__ import annotations

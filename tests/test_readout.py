@@ -1,4 +1,4 @@
-"""`train readout` (issue 21, session 11): a --plan-teacher LSTM's weights do not depend on the encoder it was
+"""`train readout`: a --plan-teacher LSTM's weights do not depend on the encoder it was
 trained beside, so a read-out fit again for another encoder (or the oracle's LSTM given an image encoder) is
 what `train lstm` on that encoder gives; the pack it writes runs in the closed loop; bad input is one line."""
 from __future__ import annotations

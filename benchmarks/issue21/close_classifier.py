@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 3): the oracle LSTM's arm with a separate gripper decision.
+"""Diagnostic (the vision policy study): the oracle LSTM's arm with a separate gripper decision.
 A feed-forward classifier on the current state -- oracle features, joints, joint change since the
 last step, gripper -- predicts the gripper state with closings moved K_CLOSE steps and openings
 K_OPEN steps earlier (BCE); in the closed loop the gripper command is its decision (p >= 0.5), the

@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 4): an ensemble of LSTM policies on one encoder backend.  Every
+"""Diagnostic (the vision policy study): an ensemble of LSTM policies on one encoder backend.  Every
 step each member sees the same frame, joints and gripper and keeps its own LSTM state; the
 executed command is the members' mean (joints and gripper).  Why: the shipped recipe folds 24-44
 of 50 by training seed alone, so the closed loop of one LSTM is brittle; averaging members of

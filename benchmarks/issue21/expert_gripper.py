@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 3): the oracle LSTM's joints with the scripted operator's gripper
+"""Diagnostic (the vision policy study): the oracle LSTM's joints with the scripted operator's gripper
 decision at every visited state (synth/expert.py ScriptedExpert.label): how far a perfect close
 and release decision takes this LSTM's arm.  Uses the demonstrator's hidden state; not a recipe."""
 import json, sys, time

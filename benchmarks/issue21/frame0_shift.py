@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 14): is a recording's frame 0 the frame a rollout starts from?
+"""Diagnostic (the vision policy study): is a recording's frame 0 the frame a rollout starts from?
 synth/script.scripted_plan gives every step of the operator's right arm the hand roll of its grasp
 (the towel's yaw + 45 deg + N(0, 5)), the first one included, and synthesize_episode renders each
 frame after its command: a recording's frame 0 shows the hand already turned to the grasp's roll,

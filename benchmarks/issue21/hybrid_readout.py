@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 11): which part of the PB read-out costs the closed loop?  The PB pack's
+"""Diagnostic (the vision policy study): which part of the PB read-out costs the closed loop?  The PB pack's
 LSTM (a --plan-teacher LSTM: the same weights as the oracle's of the same seeds, train readout) run on a
 plan whose entries DIMS come from the oracle's read-out of frame 0 (the towel state's 7 numbers, the
 demonstrator's hidden state: a diagnostic, not a policy) and the others from the PB encoder's read-out.

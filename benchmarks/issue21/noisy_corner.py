@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 5): how precisely must the features locate the corner?  The oracle
+"""Diagnostic (the vision policy study): how precisely must the features locate the corner?  The oracle
 policy (an ensemble or one run of `train lstm --encoder oracle`) rolled out with the corner it is
 given offset, per scene, by a fixed 2-D Gaussian error whose mean length is MEAN_CM (what `eval
 readback` reports: the mean distance), like a read-back error that the static towel keeps for the

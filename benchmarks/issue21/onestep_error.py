@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 8): teacher-forced one-step joint error of LSTM runs.  On the
+"""Diagnostic (the vision policy study): teacher-forced one-step joint error of LSTM runs.  On the
 first 12 validation episodes of a demonstration file, each step's recorded x_t is fed to the
 policy's LSTM (golden/lstm.py, as the board steps it; the state carried through the episode) and
 its predicted joints are compared with the recorded x_{t+1}; beside it, the error of copying

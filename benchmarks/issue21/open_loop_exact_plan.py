@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 14): what limits the open-loop figure of a plan-conditioned pack.
+"""Diagnostic (the vision policy study): what limits the open-loop figure of a plan-conditioned pack.
 The paper's multi-step test (eval lstm) feeds the LSTM its own predictions from x_1 for the whole
 episode.  A plan-teacher LSTM's feature input is the episode's plan (the joints at the held grasp
 and at the release, vision/motion_head.episode_plan); the pack reads it out of frame 0.  This runs

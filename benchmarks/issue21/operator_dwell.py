@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 3): the operator's approach to the grasp in the recorded
+"""Diagnostic (the vision policy study): the operator's approach to the grasp in the recorded
 demonstrations (val episodes of many_rec.h5): median fingertip-to-corner distance in the table
 plane, largest joint step and fingertip height, from 20 steps before the closing to 2 after.
 

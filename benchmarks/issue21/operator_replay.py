@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 15): what the scripted operator itself scores on the paper's
+"""Diagnostic (the vision policy study): what the scripted operator itself scores on the paper's
 multi-step test.  The test (eval lstm) compares one predicted trajectory from x_1 with the one
 recorded demonstration of each validation scene.  A policy that moved exactly as the operator
 does, timing noise included, is another demonstration of the same scene: this draws the operator

@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 7): the ceiling of a --plan-head policy's read-out.  The closed loop of
+"""Diagnostic (the vision policy study): the ceiling of a --plan-head policy's read-out.  The closed loop of
 `rollout` (50 new scenes), but the LSTM is given the scene's own plan in place of the read-out it would
 decode from frame 0: the joints at the grasp that held and at its release of the scripted operator's
 demonstration of that scene (synth/script.scripted_plan, vision.motion_head.episode_plan).  The operator's

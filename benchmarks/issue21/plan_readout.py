@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 6): how precisely does a linear read-out of an encoder's features
+"""Diagnostic (the vision policy study): how precisely does a linear read-out of an encoder's features
 give the episode's plan (train lstm --plan-head: the joints at the grasp that held and at its
 release)?  The read-out is motion/plan_head.plan_projection, fit on a demonstration file's training
 episodes with the features held over K frames (golden.lstm.FeatureHold); scored on its validation

@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 6): the plan read-out a --plan-head policy sees in its own closed
+"""Diagnostic (the vision policy study): the plan read-out a --plan-head policy sees in its own closed
 loop.  Each of N rollout scenes is run for 12 steps; after 1, 5 and 12 steps the LSTM's input
 features (the held read-out, golden.lstm.FeatureHold) are decoded as joints, and the grasp part's
 tip (synth/kinematics.py, the arm nearer the corner) is compared with the corner the demonstrator

@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 7): how well does each layer of a PB encoder give the episode's plan
+"""Diagnostic (the vision policy study): how well does each layer of a PB encoder give the episode's plan
 from the first frame alone (the frame a --feature-hold 1 read-out sees)?  Ridge read-outs of the
 grasp joints (vision.motion_head.episode_plan) from frame 0's 64 features (fc2), FC1's bits and the
 last pool's bits (dual form), fit on the first frame of every training episode of FIT files and

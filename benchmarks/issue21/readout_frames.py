@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 12): how much a plan read-out moves from one of an episode's first
+"""Diagnostic (the vision policy study): how much a plan read-out moves from one of an episode's first
 frames to the next, against its error.  The towel does not move before the grasp, so frame-to-frame
 changes of the read-out are the encoder's answer to the sensor noise and the arms' first motion;
 their mean over the first K frames (what `--feature-hold K` feeds the LSTM) is what averaging can win.

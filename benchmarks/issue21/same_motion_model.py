@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 11): are two policies the same motion model?  Compares the host arrays
+"""Diagnostic (the vision policy study): are two policies the same motion model?  Compares the host arrays
 (golden/lstm.py) of two policies, each a `train lstm` run, an ensemble or a policy pack: the LSTM's own
 arrays (normalization, gates, output layer) and, apart, the read-out (feature_proj_*) and host affine.
 Prints one JSON record and writes it to OUT if given.

@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 3): an oracle LSTM's teacher-forced prediction of the next gripper
+"""Diagnostic (the vision policy study): an oracle LSTM's teacher-forced prediction of the next gripper
 command around the last closing (the grasp) (val episodes of many_rec.h5; truth: 0 before, 1 from the closing).
 
     cd DIR_WITH_many_rec.h5 && python teacher_forced_gripper.py LSTM_RUN

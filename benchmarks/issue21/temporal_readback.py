@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 5): does the PB encoder's corner read-back hold over the approach,
+"""Diagnostic (the vision policy study): does the PB encoder's corner read-back hold over the approach,
 and with as few scenes as the LSTM is fit on?  Ridge fits from an encoder's 64 features to the
 grasped corner (the demonstrator's hidden state: a diagnostic, not a recipe), on 4/5 of a
 demonstration file's episodes (frame 0 only, or every frame before the first closing, while the

@@ -1,4 +1,4 @@
-"""Puts a session's diagnostic results into docs/reproduction.json under one key, read from the
+"""Puts a diagnostic's results into docs/reproduction.json under one key, read from the
 files the diagnostics wrote (nothing typed in): a rollout folder gives its summary (rollouts.json
 without the per-episode results), a readout.json its fit, any other JSON file itself.
 

@@ -1,4 +1,4 @@
-"""Diagnostic (issue 21, session 13): where a binary encoder loses the towel's yaw.  The right
+"""Diagnostic (the vision policy study): where a binary encoder loses the towel's yaw.  The right
 hand's roll at the grasp, the read-out entry that costs the PB policy most (docs/reproduction.md,
 Issue 21 sections 14-15), is the towel's yaw + 45 degrees plus the operator's N(0, 5) noise
 (synth/script.py).  This probes, from frame 0 of each episode, the towel's yaw (degrees, from the

@@ -17,7 +17,7 @@ trained only on clean grasps never saw a miss and closes once, then carries noth
 (the oracle's failures of issue 16); these episodes show it what follows a miss.
 
 The hand's roll (`hand_start`, `data synth --hand-start`): "grasp", the default and every file
-before session 14, gives every step the roll of the grasp, the first one included, so a
+before the option, gives every step the roll of the grasp, the first one included, so a
 recording's frame 0 shows the hand already turned to the towel's yaw (+ the operator's noise)
 where a rollout starts at the home posture (Demonstrator.reset): an encoder can read the grasp's
 roll off the arm, and in the closed loop it is not there (benchmarks/issue21/frame0_shift.py: a
